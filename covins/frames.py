@@ -49,10 +49,17 @@ def dcm_body_to_enu(roll, pitch, yaw):
     sr, cr = np.sin(roll), np.cos(roll)
     sp, cp = np.sin(pitch), np.cos(pitch)
     sy, cy = np.sin(yaw), np.cos(yaw)
-    north = np.stack([cp * cy, -cr * sy + sr * sp * cy, sr * sy + cr * sp * cy], axis=-1)
-    east = np.stack([cp * sy, cr * cy + sr * sp * sy, -sr * cy + cr * sp * sy], axis=-1)
-    down = np.stack([-sp, sr * cp, cr * cp], axis=-1)
-    return np.stack([east, north, -down], axis=-2)
+    c = np.empty(np.broadcast(sr, sp, sy).shape + (3, 3))
+    c[..., 0, 0] = cp * sy                    # east row = second row of C_b^NED
+    c[..., 0, 1] = cr * cy + sr * sp * sy
+    c[..., 0, 2] = -sr * cy + cr * sp * sy
+    c[..., 1, 0] = cp * cy                    # north row = first row of C_b^NED
+    c[..., 1, 1] = -cr * sy + sr * sp * cy
+    c[..., 1, 2] = sr * sy + cr * sp * cy
+    c[..., 2, 0] = sp                         # up row = minus the down row
+    c[..., 2, 1] = -sr * cp
+    c[..., 2, 2] = -cr * cp
+    return c
 
 
 def euler_rates_to_body_rates(roll, pitch, roll_rate, pitch_rate, yaw_rate):

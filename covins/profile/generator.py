@@ -219,8 +219,9 @@ def _assemble(mission: Mission, times, position, kin: Kinematics, segment) -> Tr
                                            kin.pitch_rate, kin.heading_rate)
     omega_ib_b = np.einsum("nji,nj->ni", c_bn, omega_ie + omega_en) + omega_nb_b
     lon = (lon + np.pi) % (2 * np.pi) - np.pi
+    roll = (kin.roll + np.pi) % (2 * np.pi) - np.pi
     return Trajectory(
-        time=times, lat=lat, lon=lon, alt=alt, vel_enu=vel, roll=kin.roll,
+        time=times, lat=lat, lon=lon, alt=alt, vel_enu=vel, roll=roll,
         pitch=kin.pitch, yaw=kin.heading % (2 * np.pi), roll_rate=kin.roll_rate,
         pitch_rate=kin.pitch_rate, yaw_rate=kin.heading_rate, c_bn=c_bn,
         accel_enu=accel, f_n=f_n, f_b=f_b, omega_ib_b=omega_ib_b, segment=segment,

@@ -1,0 +1,99 @@
+"""The ``covins`` command: one program, subcommands.
+
+The CLI parses arguments, loads inputs, calls the library, writes files; it
+does no numerics. Tests call :func:`main` directly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from covins.errors import InputError
+
+__all__ = ["main"]
+
+
+def _cmd_profile(args: argparse.Namespace) -> int:
+    from covins.outputs import atomic_directory
+    from covins.profile import fly, load_mission
+    from covins.profile.export import flight_summary, output_times, write_trajectory_csv
+
+    mission = load_mission(args.mission)
+    flight = fly(mission)
+    traj = flight.sample(output_times(flight.duration, args.step))
+    summary = flight_summary(flight) | {"step_s": args.step, "samples": len(traj)}
+    with atomic_directory(args.out) as tmp:
+        write_trajectory_csv(traj, tmp / "trajectory.csv")
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        if args.plot:
+            from covins.reports.profile_figures import plot_profile
+
+            plot_profile(traj, tmp, title=mission.name)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{mission.name}: {flight.duration:.1f} s, {len(mission.segments)} segments, "
+              f"{len(traj)} samples -> {Path(args.out) / 'trajectory.csv'}")
+    return 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from covins.profile import builtin_missions, load_mission
+
+    missions = {}
+    for name in sorted(builtin_missions()):
+        m = load_mission(name)
+        missions[name] = {"name": m.name, "duration_s": m.duration,
+                          "segments": len(m.segments), "description": m.description}
+    if args.json:
+        print(json.dumps({"missions": missions}, indent=2))
+    else:
+        print("missions:")
+        for key, info in missions.items():
+            print(f"  {key:<12} {info['duration_s']:>9.1f} s  {info['segments']:>3} segments"
+                  f"  {info['description']}")
+    return 0
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="covins", description="Inertial-navigation error analysis.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("profile", help="generate a flight profile from a mission")
+    p.add_argument("mission", help="a built-in mission name (see `covins list`) or a TOML file")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--step", type=_positive_float, default=1.0,
+                   help="sample spacing of trajectory.csv, s (default 1)")
+    p.add_argument("--plot", action="store_true", help="also write PNG figures")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(run=_cmd_profile)
+
+    p = sub.add_parser("list", help="list the built-in missions")
+    p.add_argument("--json", action="store_true", help="print as JSON")
+    p.set_defaults(run=_cmd_list)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except InputError as exc:
+        print(f"covins: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
