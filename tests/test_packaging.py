@@ -21,9 +21,12 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.mark.skipif(os.environ.get("COVINS_DEV_EDITABLE") == "1",
                     reason="developer's editable install")
 def test_tests_import_the_installed_package_not_the_checkout():
+    sources = [REPO / "covins", REPO / "montecarlo", REPO / "reports"]
     for module in (covins, covins.montecarlo, covins.reports):
         path = Path(module.__file__).resolve()
-        assert REPO not in path.parents, f"{module.__name__} imported from the checkout: {path}"
+        assert not any(src in path.parents for src in sources), \
+            f"{module.__name__} imported from the source tree: {path}"
+        assert "site-packages" in path.parts, path
 
 
 def test_montecarlo_and_reports_install_under_covins():
