@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import pint
 
-__all__ = ["Kind", "KINDS", "UnitError", "parse_quantity", "registry", "to_si", "from_si"]
+__all__ = ["Kind", "KINDS", "UnitError", "kind_of", "parse_quantity", "registry", "to_si", "from_si"]
 
 
 class UnitError(ValueError):
@@ -48,42 +48,65 @@ class UnitError(ValueError):
 
 @dataclass(frozen=True)
 class Kind:
-    """What a quantity must be: a pint dimensionality plus an angle exponent.
+    """What a quantity must be, given by its SI unit.
+
+    A quantity fits a kind when it has the same pint dimensionality as
+    ``si_unit`` and the same net exponent of angular units (so that "3 ppm"
+    is not an angle and "3 deg" not a ratio).
 
     Attributes
     ----------
     name : str
         Name used in messages ("angle", "speed", ...).
-    dimensionality : str
-        pint dimensionality, e.g. ``"[length] / [time]"``; ``""`` for none.
-    angle_power : int
-        Net exponent of angular units: 1 for an angle or an angular rate,
-        0 for a length, a ratio (ppm), an acceleration.
     si_unit : str
-        The internal unit, for messages and for :func:`from_si`.
+        The internal unit, e.g. ``"m/s"``, ``"rad*s/m"``; ``""`` for a ratio.
     example : str
         An example string shown in error messages.
     """
 
     name: str
-    dimensionality: str
-    angle_power: int
     si_unit: str
-    example: str
+    example: str = ""
+
+    @functools.cached_property
+    def _reference(self):
+        return registry().Quantity(1.0, _translate(self.si_unit) if self.si_unit else "")
+
+    @property
+    def dimensionality(self) -> dict:
+        return dict(self._reference.dimensionality)
+
+    @property
+    def angle_power(self) -> float:
+        return _angle_power(self._reference)
 
 
 KINDS: dict[str, Kind] = {
     k.name: k
     for k in (
-        Kind("time", "[time]", 0, "s", "'28.5 s'"),
-        Kind("length", "[length]", 0, "m", "'10 nmi' or '900 ft'"),
-        Kind("speed", "[length] / [time]", 0, "m/s", "'280 kt'"),
-        Kind("acceleration", "[length] / [time] ** 2", 0, "m/s^2", "'0.5 g'"),
-        Kind("angle", "", 1, "rad", "'3 deg'"),
-        Kind("angular_rate", "1 / [time]", 1, "rad/s", "'10 deg/s' or '0.025 deg/hr'"),
-        Kind("ratio", "", 0, "1", "'70 ppm' or '0.03'"),
+        Kind("time", "s", "'28.5 s'"),
+        Kind("length", "m", "'10 nmi' or '900 ft'"),
+        Kind("speed", "m/s", "'280 kt'"),
+        Kind("acceleration", "m/s^2", "'0.5 g'"),
+        Kind("angle", "rad", "'3 deg'"),
+        Kind("angular_rate", "rad/s", "'10 deg/s' or '0.025 deg/hr'"),
+        Kind("ratio", "", "'70 ppm' or '0.03'"),
     )
 }
+
+
+def kind_of(si_unit: str, name: str | None = None, example: str = "") -> Kind:
+    """A :class:`Kind` for any SI unit, e.g. ``kind_of("rad^2/s^3", "gyro noise density")``."""
+    for kind in KINDS.values():
+        if kind.si_unit == si_unit:
+            return kind
+    return _kind_cache(si_unit, name or si_unit, example)
+
+
+@functools.cache
+def _kind_cache(si_unit: str, name: str, example: str) -> Kind:
+    return Kind(name, si_unit, example)
+
 
 # Angular units of pint's default registry; their exponents are summed to
 # tell an angle from a plain number.
@@ -142,7 +165,7 @@ def _angle_power(quantity: pint.Quantity) -> float:
 def _describe(quantity: pint.Quantity) -> str:
     """Name the kind a parsed quantity actually is, for error messages."""
     for kind in KINDS.values():
-        if _fits(quantity, kind):
+        if _fits(quantity, kind):  # noqa: B007
             name = kind.name.replace("_", " ")
             return f"{'an' if name[0] in 'aeiou' else 'a'} {name}"
     dim = str(quantity.dimensionality)
@@ -150,14 +173,12 @@ def _describe(quantity: pint.Quantity) -> str:
 
 
 def _fits(quantity: pint.Quantity, kind: Kind) -> bool:
-    ureg = registry()
-    wanted = ureg.get_dimensionality(kind.dimensionality) if kind.dimensionality else {}
-    return dict(quantity.dimensionality) == dict(wanted) and math.isclose(
+    return dict(quantity.dimensionality) == kind.dimensionality and math.isclose(
         _angle_power(quantity), kind.angle_power
     )
 
 
-def parse_quantity(text: str | float | int, kind: str) -> float:
+def parse_quantity(text: str | float | int, kind: str | Kind) -> float:
     """Read a quantity string and return its value in SI units.
 
     Parameters
@@ -165,9 +186,9 @@ def parse_quantity(text: str | float | int, kind: str) -> float:
     text : str or number
         A magnitude followed by a unit, e.g. ``"0.5 g"``. A bare number is
         accepted only for the dimensionless ``ratio`` kind.
-    kind : str
+    kind : str or Kind
         One of :data:`KINDS` ("time", "length", "speed", "acceleration",
-        "angle", "angular_rate", "ratio").
+        "angle", "angular_rate", "ratio"), or any :func:`kind_of`.
 
     Returns
     -------
@@ -180,12 +201,12 @@ def parse_quantity(text: str | float | int, kind: str) -> float:
         If the text does not parse, or its unit does not fit the kind. The
         message says what was expected and what was found.
     """
-    spec = KINDS[kind]
+    spec = KINDS[kind] if isinstance(kind, str) else kind
     if isinstance(text, bool) or not isinstance(text, (str, int, float)):
         raise UnitError(f"expected {spec.name.replace('_', ' ')} as a string such as "
                         f"{spec.example}, got {text!r}")
     if not isinstance(text, str):
-        if kind == "ratio":
+        if not spec.dimensionality and not spec.angle_power:
             return float(text)
         raise UnitError(f"expected {spec.name.replace('_', ' ')} with a unit, such as "
                         f"{spec.example}, got the bare number {text!r}")
@@ -198,8 +219,9 @@ def parse_quantity(text: str | float | int, kind: str) -> float:
     if not isinstance(quantity, pint.Quantity):  # a bare number in a string
         quantity = registry().Quantity(float(quantity))
     if not _fits(quantity, spec):
+        example = f" (e.g. {spec.example})" if spec.example else f" (in {spec.si_unit or '1'})"
         raise UnitError(
-            f"expected {spec.name.replace('_', ' ')} (e.g. {spec.example}), "
+            f"expected {spec.name.replace('_', ' ')}{example}, "
             f"got {text!r}, which is {_describe(quantity)}"
         )
     # pint's base units are SI, with the radian as the base of angles.

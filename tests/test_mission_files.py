@@ -72,7 +72,7 @@ CASES = {
         maneuver = "turn"
         angle = "180 deg"
         normal_acceleration = "0.1 g"
-        """, "segment 2", "normal_acceleration", "needs 329.608 s"),  # pi V / a_n = pi 102.89 / 0.981
+        """, "segment 2", "normal_acceleration", "needs 330.179 s"),  # pi V / a_n + atan(0.1) / (10 deg/s) = 329.608 + 0.571
     "unknown key": ("""
         [[segment]]
         duration = "60 s"

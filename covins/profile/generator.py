@@ -24,12 +24,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 from covins.earth import (earth_rate_enu, meridian_radius, normal_gravity,
                           transport_rate_enu, transverse_radius)
 from covins.errors import InputError
 from covins.frames import dcm_body_to_enu, euler_rates_to_body_rates
-from covins.profile.maneuvers import Kinematics, Phase, turning_time
+from covins.profile.maneuvers import STANDARD_GRAVITY, Kinematics, Phase, accel_integral
 from covins.profile.mission import Mission, Segment
 from covins.profile.trajectory import Trajectory
 
@@ -59,7 +60,7 @@ def _accel_enu(kin: Kinematics) -> np.ndarray:
 
 
 def plan_phases(mission: Mission) -> list[Phase]:
-    """Split every segment into its maneuver phase and its straight remainder.
+    """Split every segment into its maneuver phases and its straight remainder.
 
     Raises
     ------
@@ -74,21 +75,21 @@ def plan_phases(mission: Mission) -> list[Phase]:
     for index, seg in enumerate(mission.segments):
         where = f"segment {index + 1}"
         try:
-            maneuver = _maneuver_phase(seg, index, t, speed, pitch, heading, roll)
+            pieces = _maneuver_phases(seg, index, t, speed, pitch, heading, roll,
+                                      mission.turn_roll_rate)
         except InputError as exc:
             raise exc.located(source=mission.source or None, where=where) from None
-        pieces = [maneuver] if maneuver is not None else []
         t_end = t + seg.duration
-        t_straight = maneuver.t1 if maneuver is not None else t
-        if maneuver is not None:
-            end = maneuver.end_state()
+        t_straight = pieces[-1].t1 if pieces else t
+        if pieces:
+            end = pieces[-1].end_state()
             speed, pitch = float(end.speed[0]), float(end.pitch[0])
-            heading, roll = float(end.heading[0]), maneuver.end_roll_offset()
+            heading, roll = float(end.heading[0]), pieces[-1].end_roll_offset()
         if t_end - t_straight > 1e-9 * max(1.0, seg.duration):
             pieces.append(Phase(t_straight, t_end, index, "straight", speed,
                                 seg.path_acceleration, pitch, heading, roll))
-        elif maneuver is not None:  # the maneuver fills the segment
-            pieces[-1] = replace(maneuver, t1=t_end)
+        elif pieces:  # the maneuver fills the segment
+            pieces[-1] = replace(pieces[-1], t1=t_end)
         end_speed = speed + seg.path_acceleration * (t_end - t_straight)
         if end_speed < -1e-9:
             raise InputError(
@@ -100,47 +101,99 @@ def plan_phases(mission: Mission) -> list[Phase]:
     return phases
 
 
-def _maneuver_phase(seg: Segment, index: int, t: float, speed: float, pitch: float,
-                    heading: float, roll: float) -> Phase | None:
-    """The maneuver part of a segment, or None for a straight segment."""
+def _maneuver_phases(seg: Segment, index: int, t: float, speed: float, pitch: float,
+                     heading: float, roll: float, turn_roll_rate: float) -> list[Phase]:
+    """The maneuver part of a segment as a list of phases (empty for straight)."""
     if seg.maneuver == "straight":
-        return None
+        return []
     sign = math.copysign(1.0, seg.angle)
-    common = dict(t0=t, segment=index, kind=seg.maneuver, speed0=speed,
-                  path_acc=seg.path_acceleration, pitch0=pitch, heading0=heading,
-                  roll0=roll, sign=sign)
     if seg.maneuver in ("pitch", "turn", "sturn") and speed <= 0:
         raise InputError(f"a {seg.maneuver} needs a positive speed at the start of the "
                          f"segment (got {speed:g} m/s)", key="maneuver")
+    first = Phase(t, t, index, seg.maneuver, speed, seg.path_acceleration, pitch, heading,
+                  roll, sign)
     if seg.maneuver == "pitch":
         target = pitch + seg.angle
         if not abs(target) < math.pi / 2:
             raise InputError(f"the pitch change would take the flight-path angle to "
                              f"{math.degrees(target):g} deg", key="angle")
-        duration = _completion(abs(seg.angle), speed, seg, seg.normal_acceleration)
-        return Phase(t1=t + duration, normal_acc=seg.normal_acceleration, **common)
+        a_n, a_p = seg.normal_acceleration, seg.path_acceleration
+        theta = abs(seg.angle)
+        # inverse of accel_integral with j = 0; with a_p < 0 it stays below
+        # V0 / |a_p|, so the maneuver completes before the speed could vanish
+        duration = (speed * theta / a_n if a_p == 0 else
+                    speed * math.expm1(a_p * theta / a_n) / a_p)
+        _check_fits(duration, seg)
+        return [replace(first, t1=t + duration, normal_acc=a_n)]
     if seg.maneuver == "turn":
-        theta = abs(seg.angle) * math.cos(pitch)
-        duration = _completion(theta, speed, seg, seg.normal_acceleration)
-        return Phase(t1=t + duration, normal_acc=seg.normal_acceleration, **common)
+        phases = _turn_phases(first, seg, turn_roll_rate)
+        _check_fits(phases[-1].t1 - t, seg)
+        return phases
     if seg.maneuver == "sturn":
-        omega = seg.normal_acceleration / (speed * math.cos(pitch) * abs(seg.angle))
+        amplitude = seg.angle / 2
+        omega = seg.normal_acceleration / (speed * math.cos(pitch) * abs(amplitude))
         duration = seg.cycles * 2 * math.pi / omega
         _check_fits(duration, seg)
-        return Phase(t1=t + duration, normal_acc=seg.normal_acceleration,
-                     amplitude=seg.angle, omega=omega, **common)
+        return [replace(first, t1=t + duration, normal_acc=seg.normal_acceleration,
+                        amplitude=amplitude, omega=omega)]
     duration = abs(seg.angle) / seg.roll_rate  # roll
     _check_fits(duration, seg, key="roll_rate")
-    return Phase(t1=t + duration, roll_rate=seg.roll_rate, **common)
+    return [replace(first, t1=t + duration, roll_rate=seg.roll_rate)]
 
 
-def _completion(theta: float, speed: float, seg: Segment, normal_acc: float) -> float:
-    """Time to turn through theta at a_n with V = V0 + a_p t; checks it fits."""
-    # With a_p < 0 the closed form stays below V0 / |a_p|: the maneuver always
-    # completes before the speed could reach zero.
-    duration = turning_time(theta, speed, seg.path_acceleration, normal_acc)
-    _check_fits(duration, seg)
-    return duration
+def _turn_phases(first: Phase, seg: Segment, roll_rate: float) -> list[Phase]:
+    """Roll-in, steady turn and roll-out through the heading change of a turn.
+
+    The normal acceleration ramps linearly from 0 to a_n over the roll time
+    tau_r = atan(a_n / (g0 cos gamma)) / roll_rate, holds, and ramps back,
+    so the bank is continuous. The steady time t_c makes the heading change
+    exact: sum of the accel_integral of the three pieces = |dpsi| cos gamma
+    (t_c = |dpsi| V0 cos gamma / a_n - tau_r in closed form when a_p = 0;
+    by Brent's method otherwise). A heading change too small for the ramps is
+    flown as roll-in then roll-out with the same ramp slope and a lower peak.
+    """
+    a_n, a_p, v0 = seg.normal_acceleration, seg.path_acceleration, first.speed0
+    theta = abs(seg.angle) * math.cos(first.pitch0)
+    tau_r = math.atan(a_n / (STANDARD_GRAVITY * math.cos(first.pitch0))) / roll_rate
+    jerk = a_n / tau_r
+
+    def swept(ramp: float, steady: float) -> float:
+        peak = jerk * ramp
+        v1 = v0 + a_p * ramp
+        v2 = v1 + a_p * steady
+        return float(accel_integral(ramp, v0, a_p, 0.0, jerk)
+                     + accel_integral(steady, v1, a_p, peak)
+                     + accel_integral(ramp, v2, a_p, peak, -jerk))
+
+    def speed_left(duration: float) -> float:
+        return v0 + a_p * duration
+
+    if swept(tau_r, 0.0) >= theta:
+        ramp, steady = brentq(lambda r: swept(r, 0.0) - theta, 0.0, tau_r, xtol=1e-14,
+                              rtol=4 * np.finfo(float).eps), 0.0
+    elif a_p == 0.0:
+        ramp, steady = tau_r, theta * v0 / a_n - tau_r
+    else:
+        upper = max(theta * v0 / a_n, 1.0)
+        while swept(tau_r, upper) < theta:
+            upper *= 2
+            if upper > 1e3 * seg.duration or speed_left(2 * tau_r + upper) <= 0:
+                raise InputError("the speed would reach zero before the turn completes",
+                                 key="path_acceleration")
+        ramp, steady = tau_r, brentq(lambda c: swept(tau_r, c) - theta, 0.0, upper,
+                                     xtol=1e-13, rtol=4 * np.finfo(float).eps)
+    if speed_left(2 * ramp + steady) <= 0:
+        raise InputError("the speed would reach zero before the turn completes",
+                         key="path_acceleration")
+    pieces = [replace(first, t1=first.t0 + ramp, normal_acc=0.0, jerk=jerk)]
+    for a0, j, length in ((jerk * ramp, 0.0, steady), (jerk * ramp, -jerk, ramp)):
+        if length <= 0:
+            continue
+        end = pieces[-1].end_state()
+        t0 = pieces[-1].t1
+        pieces.append(replace(first, t0=t0, t1=t0 + length, speed0=float(end.speed[0]),
+                              heading0=float(end.heading[0]), normal_acc=a0, jerk=j))
+    return pieces
 
 
 def _check_fits(duration: float, seg: Segment, key: str = "normal_acceleration") -> None:
@@ -171,11 +224,14 @@ class Flight:
         """End time of every segment, s."""
         return np.cumsum([s.duration for s in self.mission.segments])
 
-    def sample(self, times) -> Trajectory:
+    def sample(self, times, phase: int | None = None) -> Trajectory:
         """The trajectory at the given times (any order, s from mission start).
 
         At a phase boundary the sample takes the phase that begins there
         (accelerations are right-continuous); at the final time, the last.
+        With ``phase`` given, every time is evaluated with that phase's closed
+        forms (its one-sided values at its own ends), for integrators that
+        step phase by phase.
         """
         times = np.atleast_1d(np.asarray(times, dtype=float))
         if times.ndim != 1:
@@ -186,6 +242,8 @@ class Flight:
         starts = np.array([p.t0 for p in self.phases])
         which = np.clip(np.searchsorted(starts, times, side="right") - 1, 0,
                         len(self.phases) - 1)
+        if phase is not None:
+            which = np.full(times.shape, phase)
         n = times.size
         fields = {k: np.empty(n) for k in Kinematics.__dataclass_fields__}
         position = np.empty((3, n))

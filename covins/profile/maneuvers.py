@@ -1,20 +1,26 @@
 """Closed-form kinematics of one flight phase.
 
-A segment is flown as one or two *phases*: the maneuver, then (if time is
-left) straight flight. Within a phase every angle is a closed-form function
-of the time tau since the phase began, with speed V = V0 + a_p tau:
+A segment is flown as a few *phases*: the maneuver (a turn as roll-in,
+steady turn and roll-out), then, if time is left, straight flight. Within a
+phase every angle is a closed-form function of the time tau since the phase
+began, with speed V = V0 + a_p tau and a normal acceleration linear in time,
+a_n(tau) = a0 + j tau (j = 0 except while rolling into or out of a turn):
 
-- pitch: gamma' = s a_n / V, so gamma = gamma0 + s (a_n / a_p) ln(1 + a_p tau / V0)
-  (gamma0 + s a_n tau / V0 when a_p = 0);
-- turn: psi' = s a_n / (V cos gamma), the same integral divided by cos gamma;
-- sturn: psi = psi0 + A sin(w tau);
-- roll: roll offset r0 + s p tau.
+- pitch: gamma' = s a_n / V;
+- turn: psi' = s a_n / (V cos gamma);
+- sturn: psi = psi0 + A (1 - cos w tau), a sinusoidal heading change that
+  starts and ends at zero heading rate (so the bank does not step);
+- roll: roll offset r0 + s p tau;
 
-The coordinated bank is tan(phi_b) = V psi' / g0 (= a_n / (g0 cos gamma) in
-a turn), with g0 standard gravity: the bank of a turn with normal load
-a_n in level flight, fixed by the maneuver rather than by local gravity and
-Earth rotation, as in PROFGEN. Its rate is
+with s = +1 or -1 the direction, and both angle integrals given by
+:func:`accel_integral`. The coordinated bank is tan(phi_b) = V psi' / g0
+(= a_n / (g0 cos gamma) in a turn), with g0 standard gravity: the bank of a
+turn with normal load a_n, fixed by the maneuver rather than by local gravity
+and Earth rotation, as in PROFGEN. Its rate is
 phi_b' = g0 (V' psi' + V psi'') / (g0^2 + (V psi')^2).
+
+Every angle is continuous in time, so the body rates are the whole story of
+the attitude: integrating w_ib^b reproduces C_b^n.
 """
 
 from __future__ import annotations
@@ -24,30 +30,35 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["STANDARD_GRAVITY", "Phase", "Kinematics", "turning_time", "turned_angle"]
+__all__ = ["STANDARD_GRAVITY", "Phase", "Kinematics", "accel_integral"]
 
 #: Standard gravity g0, m/s^2 (the "g" of normal and path accelerations).
 STANDARD_GRAVITY = 9.80665
 
 
-def turned_angle(tau, speed0: float, path_acc: float, normal_acc: float):
-    """Integral of a_n / V over [0, tau] with V = V0 + a_p tau, rad.
+def _x_minus_log1p(x):
+    """x - ln(1 + x), accurate also for small |x| (series below 1e-2)."""
+    x = np.asarray(x, dtype=float)
+    small = np.abs(x) < 1e-2
+    xs = np.where(small, x, 0.0)
+    series = sum((-1) ** k * xs**k / k for k in range(2, 12))
+    return np.where(small, series, x - np.log1p(np.where(small, 0.0, x)))
 
-    theta(tau) = (a_n / a_p) ln(1 + a_p tau / V0), or a_n tau / V0 if a_p = 0.
+
+def accel_integral(tau, speed0: float, path_acc: float, a0: float, jerk: float = 0.0):
+    """Closed form of int_0^tau (a0 + j u) / (V0 + a_p u) du, rad.
+
+    With x = a_p tau / V0 (a_p != 0):
+
+        (a0 / a_p) ln(1 + x) + (j V0 / a_p^2) (x - ln(1 + x)),
+
+    and (a0 tau + j tau^2 / 2) / V0 when a_p = 0.
     """
+    tau = np.asarray(tau, dtype=float)
     if path_acc == 0.0:
-        return normal_acc * np.asarray(tau) / speed0
-    return (normal_acc / path_acc) * np.log1p(path_acc * np.asarray(tau) / speed0)
-
-
-def turning_time(theta: float, speed0: float, path_acc: float, normal_acc: float) -> float:
-    """Time for :func:`turned_angle` to reach ``theta`` > 0, s.
-
-    tau = V0 (exp(a_p theta / a_n) - 1) / a_p, or V0 theta / a_n if a_p = 0.
-    """
-    if path_acc == 0.0:
-        return speed0 * theta / normal_acc
-    return speed0 * math.expm1(path_acc * theta / normal_acc) / path_acc
+        return (a0 * tau + 0.5 * jerk * tau**2) / speed0
+    x = path_acc * tau / speed0
+    return (a0 / path_acc) * np.log1p(x) + (jerk * speed0 / path_acc**2) * _x_minus_log1p(x)
 
 
 @dataclass(frozen=True)
@@ -82,10 +93,10 @@ class Phase:
         Flight-path angle, heading and roll offset at t0, rad.
     sign : float
         +1 or -1: direction of the maneuver.
-    normal_acc : float
-        m/s^2 (pitch, turn, sturn).
+    normal_acc, jerk : float
+        Normal acceleration a0 at t0 (m/s^2) and its rate j (m/s^3): pitch, turn.
     amplitude, omega : float
-        sturn heading amplitude (rad) and angular frequency (rad/s).
+        sturn half heading change A (rad, signed) and angular frequency (rad/s).
     roll_rate : float
         rad/s (roll).
     """
@@ -101,6 +112,7 @@ class Phase:
     roll0: float
     sign: float = 1.0
     normal_acc: float = 0.0
+    jerk: float = 0.0
     amplitude: float = 0.0
     omega: float = 0.0
     roll_rate: float = 0.0
@@ -115,20 +127,21 @@ class Phase:
         heading, heading_rate, heading_acc = self.heading0 * one, zero, zero
         offset, offset_rate = self.roll0 * one, zero
         if self.kind == "pitch":
-            theta = turned_angle(tau, self.speed0, self.path_acc, self.normal_acc)
+            theta = accel_integral(tau, self.speed0, self.path_acc, self.normal_acc)
             pitch = self.pitch0 + self.sign * theta
             pitch_rate = self.sign * self.normal_acc / speed
         elif self.kind == "turn":
-            cos_g = math.cos(self.pitch0)
-            theta = turned_angle(tau, self.speed0, self.path_acc, self.normal_acc)
-            heading = self.heading0 + self.sign * theta / cos_g
-            heading_rate = self.sign * self.normal_acc / (speed * cos_g)
-            heading_acc = -heading_rate * self.path_acc / speed
+            s_cos = self.sign / math.cos(self.pitch0)
+            a_n = self.normal_acc + self.jerk * tau
+            heading = self.heading0 + s_cos * accel_integral(
+                tau, self.speed0, self.path_acc, self.normal_acc, self.jerk)
+            heading_rate = s_cos * a_n / speed
+            heading_acc = s_cos * (self.jerk - a_n * self.path_acc / speed) / speed
         elif self.kind == "sturn":
             wt = self.omega * tau
-            heading = self.heading0 + self.amplitude * np.sin(wt)
-            heading_rate = self.amplitude * self.omega * np.cos(wt)
-            heading_acc = -self.amplitude * self.omega**2 * np.sin(wt)
+            heading = self.heading0 + self.amplitude * (1 - np.cos(wt))
+            heading_rate = self.amplitude * self.omega * np.sin(wt)
+            heading_acc = self.amplitude * self.omega**2 * np.cos(wt)
         elif self.kind == "roll":
             offset = self.roll0 + self.sign * self.roll_rate * tau
             offset_rate = self.sign * self.roll_rate * one

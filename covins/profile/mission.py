@@ -16,11 +16,13 @@ Maneuvers
 ``turn``
     Coordinated change of heading by ``angle`` (positive right) at horizontal
     normal acceleration ``normal_acceleration``: psi' = a_n / (V cos gamma);
-    the bank follows, tan(phi) = a_n / (g0 cos gamma).
+    the bank follows, tan(phi) = a_n / (g0 cos gamma). The turn rolls in and
+    out at the mission's ``turn_roll_rate`` (a linear ramp of a_n).
 ``sturn``
-    Sinusoidal heading change psi0 + angle sin(w t) for ``cycles`` full
-    periods; w is set so that the peak normal acceleration at the segment's
-    starting speed is ``normal_acceleration``.
+    Sinusoidal heading change psi0 + (angle / 2)(1 - cos w t) for ``cycles``
+    full periods: out to ``angle`` and back, starting and ending wings level;
+    w is set so that the peak normal acceleration at the segment's starting
+    speed is ``normal_acceleration``.
 ``roll``
     Roll the body about the velocity by ``angle`` at ``roll_rate``; the path
     is unchanged (a point-mass model, as PROFGEN). The roll offset carries on
@@ -150,16 +152,27 @@ class Segment:
 
 @dataclass(frozen=True)
 class Mission:
-    """A flight: a start state, segments flown in order, and the Earth model."""
+    """A flight: a start state, segments flown in order, and the Earth model.
+
+    ``turn_roll_rate`` (rad/s) sets how fast turns roll in and out: the normal
+    acceleration ramps linearly over atan(a_n / (g0 cos gamma)) / turn_roll_rate
+    seconds at both ends of every turn (PROFGEN's roll rate), so that the
+    attitude is continuous and fully described by the body rates.
+    """
 
     name: str
     start: Start
     segments: tuple[Segment, ...]
     earth: Ellipsoid = WGS84
+    turn_roll_rate: float = math.radians(10.0)
     description: str = ""
     source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
+        if not self.turn_roll_rate > 0:
+            raise InputError(f"turn_roll_rate must be positive (got {self.turn_roll_rate:g})",
+                             source=self.source or None, where="[mission]",
+                             key="turn_roll_rate")
         if not self.segments:
             raise InputError("a mission needs at least one segment", source=self.source or None,
                              key="segment")

@@ -30,6 +30,7 @@ names the file, the segment and the key.
 
 from __future__ import annotations
 
+import math
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -46,7 +47,7 @@ _START_KEYS = {"latitude": "angle", "longitude": "angle", "altitude": "length",
 _SEGMENT_KEYS = {"duration": "time", "angle": "angle", "normal_acceleration": "acceleration",
                  "path_acceleration": "acceleration", "roll_rate": "angular_rate"}
 _SEGMENT_TEXT = {"maneuver", "label", "cycles"}
-_MISSION_KEYS = {"name", "earth", "description"}
+_MISSION_KEYS = {"name", "earth", "description", "turn_roll_rate"}
 
 
 def builtin_missions() -> dict[str, Path]:
@@ -122,9 +123,15 @@ def mission_from_dict(data: dict, source: str = "<mission>") -> Mission:
         raise InputError("expected one or more [[segment]] tables", source=source,
                          key="segment")
     segments = [_segment(table, i, source) for i, table in enumerate(segments_data)]
-    return Mission(name=str(head.get("name", Path(source).stem)), start=start,
-                   segments=tuple(segments), earth=ELLIPSOIDS[earth_name],
-                   description=str(head.get("description", "")), source=source)
+    roll_rate = _quantity(head, "turn_roll_rate", "angular_rate", source, "[mission]",
+                          math.radians(10.0))
+    try:
+        return Mission(name=str(head.get("name", Path(source).stem)), start=start,
+                       segments=tuple(segments), earth=ELLIPSOIDS[earth_name],
+                       turn_roll_rate=roll_rate, description=str(head.get("description", "")),
+                       source=source)
+    except InputError as exc:
+        raise exc.located(source=source) from None
 
 
 def _segment(table, index: int, source: str) -> Segment:
