@@ -122,9 +122,9 @@ def normal_gravity(earth: Ellipsoid, lat, alt):
         gamma(L, h) = gamma(L) [1 - 2 (1 + f + m - 2 f sin^2 L) h / a + 3 h^2 / a^2],
 
     with m = omega^2 a^2 b / GM. The direction is along the ellipsoid normal,
-    down; the small north component of normal gravity above the ellipsoid
-    (below 1e-5 m/s^2 at 10 km) is neglected, as in PROFGEN and in strapdown
-    navigation software generally.
+    down; the north component of normal gravity above the ellipsoid (about
+    -8e-5 m/s^2 at 45 deg and 10 km, growing as h sin 2L) is neglected, as in
+    PROFGEN and in strapdown navigation software generally.
     """
     gamma_e, gamma_p = earth.gravity_poles
     a, b, f = earth.a, earth.b, earth.f

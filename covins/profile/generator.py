@@ -37,7 +37,7 @@ from covins.profile.trajectory import Trajectory
 __all__ = ["Flight", "fly", "plan_phases"]
 
 _RTOL = 1e-13
-_ATOL = np.array([1e-16, 1e-16, 1e-9])  # rad, rad, m: about 1e-9 m everywhere
+_ATOL = np.array([1e-16, 1e-16, 1e-9])  # rad, rad, m: about 1e-9 m on the changes
 
 
 def _velocity_enu(kin: Kinematics) -> np.ndarray:
@@ -213,7 +213,7 @@ class Flight:
 
     mission: Mission
     phases: tuple[Phase, ...]
-    positions: tuple  # scipy OdeSolution per phase: tau -> (lat, lon, alt)
+    positions: tuple  # per phase: tau -> (lat, lon, alt), shape (3, n)
 
     @property
     def duration(self) -> float:
@@ -286,13 +286,20 @@ def _assemble(mission: Mission, times, position, kin: Kinematics, segment) -> Tr
         earth=earth)
 
 
-def _integrate_position(mission: Mission, phase: Phase, y0):
-    """Dense solution of the position rates over one phase (tau from 0)."""
-    earth = mission.earth
+def _integrate_position(mission: Mission, phase: Phase, start):
+    """Dense solution of the position over one phase (tau from 0).
 
-    def rates(tau, y):
+    The integrated variables are the changes of latitude, longitude and
+    altitude since the phase began, so that the error control (relative
+    1e-13, absolute 1e-16 rad and 1e-9 m) does not depend on where on the
+    Earth the phase is flown.
+    """
+    earth = mission.earth
+    lat0, lon0, alt0 = start
+
+    def rates(tau, dy):
         kin = phase.kinematics(np.array([tau]))
-        lat, _, alt = y
+        lat, alt = lat0 + dy[0], alt0 + dy[2]
         cg = math.cos(kin.pitch[0])
         v_h = kin.speed[0] * cg
         v_e, v_n = v_h * math.sin(kin.heading[0]), v_h * math.cos(kin.heading[0])
@@ -301,12 +308,17 @@ def _integrate_position(mission: Mission, phase: Phase, y0):
                 v_e / ((transverse_radius(earth, lat) + alt) * math.cos(lat)), v_u]
 
     length = phase.t1 - phase.t0
-    sol = solve_ivp(rates, (0.0, length), y0, method="DOP853", rtol=_RTOL, atol=_ATOL,
-                    dense_output=True)
+    sol = solve_ivp(rates, (0.0, length), np.zeros(3), method="DOP853", rtol=_RTOL,
+                    atol=_ATOL, dense_output=True)
     if not sol.success:  # pragma: no cover - smooth integrands do not fail
         raise RuntimeError(f"position integration failed in segment {phase.segment + 1}: "
                            f"{sol.message}")
-    return sol.sol, sol.y[:, -1]
+    origin = np.array([lat0, lon0, alt0])
+
+    def position(tau):
+        return origin[:, None] + np.atleast_2d(sol.sol(tau).T).T
+
+    return position, origin + sol.y[:, -1]
 
 
 def fly(mission: Mission) -> Flight:
