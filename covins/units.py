@@ -165,7 +165,7 @@ def _angle_power(quantity: pint.Quantity) -> float:
 def _describe(quantity: pint.Quantity) -> str:
     """Name the kind a parsed quantity actually is, for error messages."""
     for kind in KINDS.values():
-        if _fits(quantity, kind):  # noqa: B007
+        if _fits(quantity, kind):
             name = kind.name.replace("_", " ")
             return f"{'an' if name[0] in 'aeiou' else 'a'} {name}"
     dim = str(quantity.dimensionality)

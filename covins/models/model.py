@@ -143,7 +143,7 @@ class ErrorModel:
         if self.baro.order == 0 and any(b.type.target == "baro" for b in self.blocks):
             raise InputError("a baro altimeter block needs a baro loop (order 2 or 3)",
                              key="baro_loop")
-        self.layout  # validates unique names
+        _ = self.layout  # builds the layout, which validates the state names
 
     @functools.cached_property
     def layout(self) -> StateLayout:

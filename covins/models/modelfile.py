@@ -39,11 +39,10 @@ and may not be given. ``kind`` overrides a state's kind.
 
 from __future__ import annotations
 
-import tomllib
-from importlib import resources
 from pathlib import Path
 
 from covins.errors import InputError
+from covins.inputfiles import builtin_files, read_toml
 from covins.models.blocks import BARO_UNITS, BLOCK_TYPES, Block
 from covins.models.core import CORE_STATES, BaroLoop, SphericalEarth, core_states
 from covins.models.model import SENSOR_AXES, Alignment, ErrorModel
@@ -58,24 +57,14 @@ _CORE_UNITS = {"lon": "rad", "lat": "rad", "alt": "m", "vel_e": "m/s", "vel_n": 
 
 
 def builtin_models() -> dict[str, Path]:
-    """Built-in model names and their shipped files."""
-    folder = resources.files("covins") / "data" / "models"
-    return {Path(str(p)).stem: Path(str(p)) for p in folder.iterdir()
-            if str(p).endswith(".toml")}
+    """Built-in model names and the shipped files that define them."""
+    return builtin_files("models")
 
 
 def load_model(name_or_path: str | Path) -> ErrorModel:
     """Load a built-in model by name (``sign3``, ``pinson9``) or a model file by path."""
-    builtins = builtin_models()
-    path = builtins.get(str(name_or_path), Path(name_or_path))
-    if not path.is_file():
-        raise InputError(f"no such model file, and not a built-in model "
-                         f"({', '.join(sorted(builtins))})", source=str(name_or_path))
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"not valid TOML: {exc}", source=str(path)) from None
-    return model_from_dict(data, source=str(path))
+    data, source = read_toml(name_or_path, "models")
+    return model_from_dict(data, source=source)
 
 
 class _Reader:
@@ -192,7 +181,7 @@ def _block(r: _Reader) -> Block:
     r.where = f"{r.where} ({name})"
     tables = {k: r.sub(k) for k in ("sigma", "noise", "correlation_distance",
                                     "correlation_time", "kind")}
-    for key, sub in tables.items():
+    for sub in tables.values():
         sub.allow(set(btype.suffixes))  # a key naming no state of this block is an error
     states = []
     for suffix in btype.suffixes:

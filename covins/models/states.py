@@ -80,7 +80,7 @@ class StateLayout:
 
     def __post_init__(self) -> None:
         seen: set[str] = set()
-        for block, states in self.blocks:
+        for block, _ in self.blocks:
             if block in seen:
                 raise InputError(f"duplicated block name {block!r}", key=block)
             seen.add(block)

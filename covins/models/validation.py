@@ -14,15 +14,14 @@ reports draw them.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
-from importlib import resources
 
 import numpy as np
 from scipy.linalg import expm
 
 from covins.earth import WGS84
 from covins.errors import InputError
+from covins.inputfiles import read_toml
 from covins.models.alignment import rest_drive
 from covins.models.model import ErrorModel
 from covins.models.modelfile import load_model
@@ -66,11 +65,7 @@ class ValidationStudy:
 
 def load_validation_study(name: str = "pinson-validation") -> ValidationStudy:
     """Load a built-in single-error validation study."""
-    path = resources.files("covins") / "data" / "studies" / f"{name}.toml"
-    if not path.is_file():
-        raise InputError("no such built-in validation study", source=name)
-    data = tomllib.loads(path.read_text(encoding="utf-8"))
-    source = str(path)
+    data, source = read_toml(name, "studies")
     head = data["study"]
     runs = tuple(ValidationRun(r["name"], load_model(r["model"]),
                                parse_quantity(r["duration"], "time")) for r in data["run"])

@@ -31,12 +31,11 @@ names the file, the segment and the key.
 from __future__ import annotations
 
 import math
-import tomllib
-from importlib import resources
 from pathlib import Path
 
 from covins.earth import ELLIPSOIDS
 from covins.errors import InputError
+from covins.inputfiles import builtin_files, read_toml
 from covins.profile.mission import Mission, Segment, Start
 from covins.units import UnitError, parse_quantity
 
@@ -52,24 +51,13 @@ _MISSION_KEYS = {"name", "earth", "description", "turn_roll_rate"}
 
 def builtin_missions() -> dict[str, Path]:
     """Built-in mission names and the shipped files that define them."""
-    folder = resources.files("covins") / "data" / "missions"
-    return {Path(str(p)).stem: Path(str(p)) for p in folder.iterdir()
-            if str(p).endswith(".toml")}
+    return builtin_files("missions")
 
 
 def load_mission(name_or_path: str | Path) -> Mission:
     """Load a built-in mission by name, or a mission file by path."""
-    builtins = builtin_missions()
-    path = builtins.get(str(name_or_path), Path(name_or_path))
-    if not path.is_file():
-        known = ", ".join(sorted(builtins))
-        raise InputError(f"no such mission file, and not a built-in mission ({known})",
-                         source=str(name_or_path))
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"not valid TOML: {exc}", source=str(path)) from None
-    return mission_from_dict(data, source=str(path))
+    data, source = read_toml(name_or_path, "missions")
+    return mission_from_dict(data, source=source)
 
 
 def _quantity(table: dict, key: str, kind: str, source: str, where: str,
