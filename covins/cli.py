@@ -41,20 +41,34 @@ def _cmd_profile(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from covins.profile import builtin_missions, load_mission
+    from covins.inputfiles import builtin_files, read_toml
+    from covins.models import load_model
+    from covins.profile import load_mission
 
-    missions = {}
-    for name in sorted(builtin_missions()):
+    missions, models, studies = {}, {}, {}
+    for name in sorted(builtin_files("missions")):
         m = load_mission(name)
         missions[name] = {"name": m.name, "duration_s": m.duration,
                           "segments": len(m.segments), "description": m.description}
+    for name in sorted(builtin_files("models")):
+        m = load_model(name)
+        models[name] = {"name": m.name, "states": m.layout.size, "description": m.description}
+    for name in sorted(builtin_files("studies")):
+        head = read_toml(name, "studies")[0].get("study", {})
+        studies[name] = {"description": head.get("description", "")}
     if args.json:
-        print(json.dumps({"missions": missions}, indent=2))
-    else:
-        print("missions:")
-        for key, info in missions.items():
-            print(f"  {key:<12} {info['duration_s']:>9.1f} s  {info['segments']:>3} segments"
-                  f"  {info['description']}")
+        print(json.dumps({"missions": missions, "models": models, "studies": studies}, indent=2))
+        return 0
+    print("missions:")
+    for key, info in missions.items():
+        print(f"  {key:<20} {info['duration_s']:>9.1f} s  {info['segments']:>3} segments"
+              f"  {info['description']}")
+    print("models:")
+    for key, info in models.items():
+        print(f"  {key:<20} {info['states']:>3} states  {info['description']}")
+    print("studies:")
+    for key, info in studies.items():
+        print(f"  {key:<20} {info['description']}")
     return 0
 
 
@@ -79,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(run=_cmd_profile)
 
-    p = sub.add_parser("list", help="list the built-in missions")
+    p = sub.add_parser("list", help="list the built-in missions, models and studies")
     p.add_argument("--json", action="store_true", help="print as JSON")
     p.set_defaults(run=_cmd_list)
     return parser

@@ -173,6 +173,9 @@ def test_list_shows_builtin_missions(capsys):
     assert main(["list", "--json"]) == 0
     listed = json.loads(capsys.readouterr().out)
     assert listed["missions"]["c130a"]["duration_s"] == 28950.5
+    assert listed["models"]["sign3"]["states"] == 50
+    assert listed["models"]["pinson9"]["states"] == 9
+    assert "pinson-validation" in listed["studies"]
 
 
 def test_shipped_example_mission_flies(tmp_path):
