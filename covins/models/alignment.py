@@ -36,7 +36,7 @@ from covins.frames import dcm_body_to_enu
 from covins.models.core import Drive
 from covins.models.model import ErrorModel
 
-__all__ = ["rest_drive", "alignment_map", "initial_covariance"]
+__all__ = ["rest_drive", "alignment_map", "alignment_maps", "initial_covariance"]
 
 _GAUSS_NODES = 24
 
@@ -82,6 +82,29 @@ def _sources(model: ErrorModel) -> np.ndarray:
     return np.array([s.sigma0**2 for s in model.layout.states])
 
 
+def alignment_maps(model: ErrorModel, traj) -> tuple[np.ndarray, np.ndarray]:
+    """Alignment maps T_k and weights w_k with P0 = sum_k w_k T_k S T_k'.
+
+    One map for a given heading (the trajectory's at t = 0 for ``"mission"``),
+    the quadrature nodes of the module docstring for ``"uniform"``, and the
+    identity for ``mode == "none"``. Shapes (K, n, n) and (K,).
+    """
+    n = model.layout.size
+    if model.alignment.mode == "none":
+        return np.eye(n)[None], np.ones(1)
+    if traj.speed[0] != 0:
+        raise ValueError("a ground alignment needs a trajectory that starts at rest")
+    heading = model.alignment.heading
+    lat, alt, pitch = float(traj.lat[0]), float(traj.alt[0]), float(traj.pitch[0])
+    if heading == "mission":
+        heading = float(traj.yaw[0])
+    if heading != "uniform":
+        nodes, weights = np.array([heading]), np.ones(1)
+    else:
+        nodes, weights = _uniform_heading_rule(model, traj.earth, lat, alt, pitch)
+    return alignment_map(model, rest_drive(model, traj.earth, lat, alt, nodes, pitch)), weights
+
+
 def initial_covariance(model: ErrorModel, traj) -> np.ndarray:
     """P0 of a model for a trajectory that starts at rest, shape (n, n).
 
@@ -91,21 +114,8 @@ def initial_covariance(model: ErrorModel, traj) -> np.ndarray:
     average over a uniform heading).
     """
     s = _sources(model)
-    if model.alignment.mode == "none":
-        return np.diag(s)
-    if traj.speed[0] != 0:
-        raise ValueError("a ground alignment needs a trajectory that starts at rest")
-    heading = model.alignment.heading
-    lat, alt, pitch = float(traj.lat[0]), float(traj.alt[0]), float(traj.pitch[0])
-    if heading == "mission":
-        heading = float(traj.yaw[0])
-    if heading != "uniform":
-        T = alignment_map(model, rest_drive(model, traj.earth, lat, alt, [heading], pitch))[0]
-        return _symmetric(T @ (s[:, None] * T.T))
-    nodes, weights = _uniform_heading_rule(model, traj.earth, lat, alt, pitch)
-    T = alignment_map(model, rest_drive(model, traj.earth, lat, alt, nodes, pitch))
-    P = np.einsum("k,kij,j,klj->il", weights, T, s, T)
-    return _symmetric(P)
+    T, weights = alignment_maps(model, traj)
+    return _symmetric(np.einsum("k,kij,j,klj->il", weights, T, s, T))
 
 
 def _symmetric(P: np.ndarray) -> np.ndarray:
