@@ -1,0 +1,290 @@
+"""Exact discretisation of linear stochastic systems over a step.
+
+Two routes to the same quantities, the transition matrix Phi and the
+discrete noise covariance Qd = int_0^h Phi(h, s) Q Phi(h, s)' ds:
+
+- :func:`van_loan`: the dense block-matrix exponential of Van Loan (1978),
+  for any (F, Q) held constant over the step. The reference implementation.
+- :func:`structured_step`: the same, exploiting the structure of covins
+  models, F = [[A, B], [0, diag(d)]] with noise only on the diagonal block,
+  and the variation of F within the step through the fourth-order Magnus
+  generator. Its cost is that of the 9 core states, not of 50.
+
+References
+----------
+C. F. Van Loan, Computing integrals involving the matrix exponential,
+IEEE Trans. Automatic Control AC-23(3), 395-404, 1978.
+W. Magnus, On the exponential solution of differential equations for a
+linear operator, Comm. Pure Appl. Math. 7, 649-673, 1954; the two-point
+Gauss form of Blanes, Casas, Oteo and Ros, Physics Reports 470 (2009),
+Eq. (253): Omega = h/2 (F1 + F2) + sqrt(3) h^2 / 12 [F2, F1], with F1, F2 at
+t + h (1/2 -+ sqrt(3)/6); exp(Omega) = Phi(t + h, t) + O(h^5).
+M. Hochbruck and A. Ostermann, Exponential integrators, Acta Numerica 19
+(2010) 209-286: the phi-functions phi_k(z) = sum_i z^i / (i + k)!.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm, matrix_balance
+
+__all__ = ["van_loan", "phi_functions", "GAUSS2", "StepOperators", "structured_step"]
+
+#: Two-point Gauss-Legendre nodes on [0, 1].
+GAUSS2 = (0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6)
+_TAYLOR_TOL = 1e-17
+
+
+def van_loan(F: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Phi and Qd of x' = F x + w, E[w w'] = Qc delta, over a step dt (F, Qc constant).
+
+    Van Loan's construction: with
+
+        M = [[-F, Qc], [0, F']] dt,    B = expm(M) = [[B11, B12], [0, B22]],
+
+    Phi = B22' and Qd = Phi B12 = int_0^dt expm(F s) Qc expm(F s)' ds.
+
+    Parameters
+    ----------
+    F, Qc : array_like, shape (..., n, n)
+        Dynamics and white-noise spectral density (G Q G' when a noise matrix
+        G is used). Leading dimensions are steps, done at once.
+    dt : float
+
+    Returns
+    -------
+    Phi, Qd : ndarray, shape (..., n, n)
+
+    Examples
+    --------
+    Brown and Hwang's worked example (4th ed., pp. 126-127): y'' + y = 2 u,
+
+    >>> F = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    >>> Phi, Qd = van_loan(F, np.diag([0.0, 4.0]), 0.1)
+    >>> np.round(Qd, 8).tolist()
+    [[0.00133067, 0.01993342], [0.01993342, 0.39866933]]
+    """
+    F, Qc = np.asarray(F, dtype=float), np.asarray(Qc, dtype=float)
+    n = F.shape[-1]
+    M = np.zeros(F.shape[:-2] + (2 * n, 2 * n))
+    M[..., :n, :n] = -F * dt
+    M[..., :n, n:] = Qc * dt
+    M[..., n:, n:] = np.swapaxes(F, -1, -2) * dt
+    B = expm(M)
+    phi = np.swapaxes(B[..., n:, n:], -1, -2)
+    qd = phi @ B[..., :n, n:]
+    return phi, 0.5 * (qd + np.swapaxes(qd, -1, -2))
+
+
+def phi_functions(z, kmax: int) -> np.ndarray:
+    """Scalar phi_0..phi_kmax of small z: phi_k(z) = sum_i z^i / (i + k)!.
+
+    phi_0 = e^z, phi_1 = (e^z - 1)/z, ... phi_kmax is summed as a series (to
+    rounding for |z| <= 0.5) and the others follow from the exact downward
+    recurrence phi_k(z) = 1/k! + z phi_{k+1}(z). Returns an array of shape
+    z.shape + (kmax + 1,).
+    """
+    z = np.asarray(z, dtype=float)
+    if np.any(np.abs(z) > 0.5):
+        raise ValueError("phi_functions is for |z| <= 0.5 (the decay over one step)")
+    out = np.empty(z.shape + (kmax + 1,))
+    top = np.zeros_like(z)
+    for i in reversed(range(20)):        # Horner: sum_i z^i / (i + kmax)!
+        top = top * z + 1.0 / math.factorial(i + kmax)
+    out[..., kmax] = top
+    for k in range(kmax - 1, -1, -1):
+        out[..., k] = 1.0 / math.factorial(k) + z * out[..., k + 1]
+    return out
+
+
+@functools.cache
+def _qcs_coefficients(terms: int, order: int = 20) -> np.ndarray:
+    """c[i, p] with int_0^1 s^(i+1) phi_{i+1}(s d) e^(d s) ds = sum_p c[i, p] d^p."""
+    c = np.zeros((terms + 1, order))
+    for i in range(terms + 1):
+        for p in range(order):
+            c[i, p] = sum(1.0 / (math.factorial(m + i + 1) * math.factorial(p - m))
+                          for m in range(p + 1)) / (i + p + 2)
+    return c
+
+
+@functools.cache
+def _qcc_coefficients(low: int, order: int = 20) -> np.ndarray:
+    """c[i, k, p] with int_0^1 s^(i+k+2) phi_{i+1}(s d) phi_{k+1}(s d) ds = sum_p c[i, k, p] d^p."""
+    c = np.zeros((low + 1, low + 1, order))
+    for i in range(low + 1):
+        for k in range(low + 1):
+            for p in range(order):
+                c[i, k, p] = sum(1.0 / (math.factorial(m + i + 1) * math.factorial(p - m + k + 1))
+                                 for m in range(p + 1)) / (i + k + p + 3)
+    return c
+
+
+def _poly(coefficients: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """sum_p coefficients[..., p] z^p, broadcasting coefficients' leading axes after z's."""
+    out = np.zeros(z.shape + coefficients.shape[:-1])
+    for p in reversed(range(coefficients.shape[-1])):
+        out = out * z[(...,) + (None,) * (coefficients.ndim - 1)] + coefficients[..., p]
+    return out
+
+
+@dataclass(frozen=True)
+class StepOperators:
+    """Discrete operators of N steps in the block structure of covins models.
+
+    With c the n_c core states and s the n_s others (diagonal dynamics):
+
+        Phi = [[phi_a, phi_b], [0, diag(phi_d)]]
+
+    and, per noise source j (noise on state s_j alone),
+
+        Qd_j = [[q_cc[j], q_cs[j]], [q_cs[j]', q_ss[j]]]   in the (core, s_j) subspace.
+
+    Attributes
+    ----------
+    phi_a : (N, n_c, n_c)
+    phi_b : (N, n_c, n_s)
+    phi_d : (N, n_s)
+    q_ss : (N, n_s)
+    q_cs : (N, n_c, n_s)
+    q_cc : (N, n_s, n_c, n_c)
+        Only for the states listed in ``noisy`` (zeros elsewhere are not stored):
+        q_cc[:, k] belongs to state ``noisy[k]``.
+    noisy : ndarray of int
+        Indices (into s) of the states with noise.
+    """
+
+    phi_a: np.ndarray
+    phi_b: np.ndarray
+    phi_d: np.ndarray
+    q_ss: np.ndarray
+    q_cs: np.ndarray
+    q_cc: np.ndarray
+    noisy: np.ndarray
+
+
+def _taylor_terms(omega_a: np.ndarray) -> int:
+    """Number of Taylor terms so that ||Omega_a||^K / K! < 1e-17 in a balanced norm."""
+    magnitude = np.abs(omega_a).max(axis=0)
+    magnitude = magnitude + 1e-12 * magnitude.max() + 1e-300
+    # diagonal (Osborne) balancing of the magnitudes: the states' units differ wildly
+    _, (s, _) = matrix_balance(magnitude, permute=False, separate=True)
+    balanced = omega_a * (1.0 / s)[:, None] * s[None, :]
+    eta = np.abs(balanced).sum(axis=-1).max()
+    k, term = 0, 1.0
+    while term > _TAYLOR_TOL or k < 4:
+        k += 1
+        term *= eta / k
+        if k > 60:
+            raise ValueError(f"step too long for the series (balanced norm {eta:.3g}); "
+                             "use shorter internal steps")
+    return k
+
+
+def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy) -> StepOperators:
+    """Phi and Qd over N steps of lengths h from F at the two Gauss points.
+
+    Parameters
+    ----------
+    h : ndarray (N,)
+        Step lengths, s.
+    a1, a2 : ndarray (N, n_c, n_c)
+        Core block A of F at t + h (1/2 - sqrt(3)/6) and t + h (1/2 + sqrt(3)/6).
+    b1, b2 : ndarray (N, n_c, n_s)
+        Coupling block B at the same points.
+    d1, d2 : ndarray (N, n_s)
+        Diagonal block (decay rates, <= 0).
+    q1, q2 : ndarray (N, n_s)
+        Noise spectral densities of the non-core states.
+    noisy : ndarray of int
+        Which non-core states have noise.
+
+    Notes
+    -----
+    The Magnus generator Omega = h/2 (M1 + M2) + sqrt(3) h^2/12 [M2, M1] of
+    M = [[A, B], [0, D]] keeps the block structure: with D diagonal,
+
+        Omega_a = h/2 (A1 + A2) + c (A2 A1 - A1 A2)
+        Omega_b = h/2 (B1 + B2) + c (A2 B1 - A1 B2 + B2 D1 - B1 D2),   c = sqrt(3) h^2 / 12
+        delta   = h/2 (d1 + d2).
+
+    exp(Omega) then has the closed blocks phi_a = sum_i Omega_a^i / i! and, column
+    by column, phi_b[:, j] = sum_i Omega_a^i omega_b[:, j] phi_{i+1}(delta_j)
+    (the integral int_0^1 e^{Omega_a (1 - s)} omega_b e^{delta s} ds expanded).
+    With the noise density q held at its Gauss mean over the step, a unit
+    impulse into state j at the fraction 1 - s of the step reaches the end as
+    (c_j(s), e^{delta_j s}), c_j(s) = s sum_i (s Omega_a)^i omega_b[:, j] phi_{i+1}(s delta_j),
+    so that
+
+        q_ss = q h phi_1(2 delta),
+        q_cs = q h sum_i Omega_a^i omega_b[:, j] int_0^1 s^{i+1} phi_{i+1}(s delta) e^{delta s} ds,
+        q_cc = q h sum_{i,k<=1} Omega_a^i w w' Omega_a'^k int_0^1 s^{i+k+2} phi_{i+1} phi_{k+1} ds.
+
+    q_cc is kept to first order in Omega_a: it is O(q |b|^2 h^3) per step, a
+    share of order (h / T)^2 of the accumulated covariance, and its neglected
+    part is of relative order |Omega_a|^2 (below 1e-2) of that. The scalar integrals are power series in delta
+    with exact rational coefficients (20 terms: rounding for |delta| <= 0.5).
+    The Taylor sums stop when the balanced norm of Omega_a makes the next
+    term smaller than 1e-17.
+    """
+    h = np.asarray(h, dtype=float)
+    c = (math.sqrt(3) / 12) * h**2
+    hh = 0.5 * h
+    omega_a = hh[:, None, None] * (a1 + a2) + c[:, None, None] * (a2 @ a1 - a1 @ a2)
+    omega_b = (hh[:, None, None] * (b1 + b2)
+               + c[:, None, None] * (a2 @ b1 - a1 @ b2 + b2 * d1[:, None, :] - b1 * d2[:, None, :]))
+    delta = hh[:, None] * (d1 + d2)
+    terms = _taylor_terms(omega_a)
+
+    n, nc = omega_a.shape[:2]
+    ns = omega_b.shape[2]
+    noisy = np.asarray(noisy, dtype=int)
+    # columns that decay within this chunk (Markov states in motion) take the
+    # delta-weighted sums; all others have phi_{i+1}(0) = 1/(i+1)!, summed by Horner.
+    decaying = np.nonzero(np.any(delta != 0, axis=0))[0]
+    still = np.setdiff1d(np.arange(ns), decaying)
+    special = np.union1d(decaying, noisy)            # columns whose Omega_a^i omega_b we keep
+
+    phi_a = np.broadcast_to(np.eye(nc), omega_a.shape).copy()
+    power = phi_a.copy()
+    for i in range(1, terms + 1):
+        power = power @ omega_a / i
+        phi_a += power
+    phi_b = np.empty_like(omega_b)
+    ob = omega_b[:, :, still]
+    acc = ob / math.factorial(terms + 1)
+    for i in range(terms - 1, -1, -1):              # sum_i Omega_a^i omega_b / (i+1)!
+        acc = ob / math.factorial(i + 1) + omega_a @ acc
+    phi_b[:, :, still] = acc
+    w = omega_b[:, :, special]                       # Omega_a^i omega_b, special columns
+    w_terms = [w]
+    for i in range(1, terms + 1):
+        w = omega_a @ w
+        w_terms.append(w)
+    pos = np.searchsorted(special, decaying)
+    if decaying.size:
+        phis = phi_functions(delta[:, decaying], terms + 1)          # (N, m, terms + 2)
+        phi_b[:, :, decaying] = sum(wi[:, :, pos] * phis[:, None, :, i + 1]
+                                    for i, wi in enumerate(w_terms))
+    phi_d = np.exp(delta)
+
+    q = 0.5 * (q1 + q2)
+    dn = delta[:, noisy]                                            # (N, k)
+    qh = (q * h[:, None])[:, noisy]
+    q_ss = np.zeros_like(q)
+    q_ss[:, noisy] = qh * phi_functions(2 * dn, 1)[..., 1]
+    pos = np.searchsorted(special, noisy)
+    i_cs = _poly(_qcs_coefficients(terms), dn)                      # (N, k, terms + 1)
+    q_cs = np.zeros_like(phi_b)
+    q_cs[:, :, noisy] = sum(wi[:, :, pos] * (qh * i_cs[..., i])[:, None, :]
+                            for i, wi in enumerate(w_terms))
+    low = min(1, terms)
+    j_cc = _poly(_qcc_coefficients(low), dn) * qh[..., None, None]  # (N, k, low+1, low+1)
+    w_low = np.stack([np.moveaxis(w_terms[i][:, :, pos], 2, 1) for i in range(low + 1)],
+                     axis=-1)                                        # (N, k, nc, L)
+    q_cc = (w_low @ j_cc) @ np.swapaxes(w_low, -1, -2)   # symmetric, as j_cc is in (i, k)
+    return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, noisy)

@@ -1,0 +1,248 @@
+"""Covariance propagation along a flight, with the budget of every source.
+
+For x' = F(t) x + w the covariance obeys P' = F P + P F' + Q. Over each
+internal step it is advanced exactly for the step's Magnus generator
+(:func:`~covins.covariance.discretize.structured_step`), P+ = Phi P Phi' + Qd,
+in the block structure of covins models (core c, other states s with
+diagonal dynamics; P_ss stays diagonal because those states are independent):
+
+    P_ss+ = phi_d^2 P_ss + q_ss
+    P_cs+ = (phi_a P_cs + phi_b P_ss) phi_d + q_cs
+    P_cc+ = phi_a P_cc phi_a' + phi_a P_cs phi_b' + phi_b P_sc phi_a' + phi_b P_ss phi_b' + q_cc
+
+Every independent source (:mod:`covins.covariance.sources`) lives in the
+subspace of the core and its own state, so its contribution follows the same
+recursion with a 9 x 9 P_cc, a 9-vector P_cs and a scalar P_ss; all sources
+go in one batch, from one pass over time. The total is propagated separately
+(the full recursion above), so that the sum of the budget against the total
+is a real check.
+
+Internal steps: the output times, the flight's phase boundaries (where F has
+kinks), and no step longer than ``max_step`` nor sweeping more than
+``max_angle`` of heading, pitch or roll. The recursion is symmetrised after
+each step, so P stays symmetric to rounding; it stays positive semidefinite
+because each step adds Phi P Phi' (congruence) and Qd (a Gram integral,
+positive semidefinite by construction).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+
+from covins.covariance.discretize import GAUSS2, structured_step
+from covins.covariance.sources import Source, model_sources
+from covins.models.alignment import alignment_maps, initial_covariance
+from covins.models.model import ErrorModel
+
+__all__ = ["CovarianceResult", "propagate", "internal_grid"]
+
+
+@dataclass(frozen=True)
+class CovarianceResult:
+    """Covariance of a model along a flight at K output times (SI units).
+
+    Attributes
+    ----------
+    time : ndarray (K,)
+    model : ErrorModel
+    lat, alt : ndarray (K,)
+        Trajectory latitude and altitude (to turn angle errors into distances).
+    core_cov : ndarray (K, n_c, n_c)
+        Total covariance of the core states.
+    state_var : ndarray (K, n)
+        Total variance of every state.
+    sources : tuple of Source
+    source_core_var : ndarray (K, S, n_c)
+        Each source's contribution to the variance of each core state.
+    source_latlon : ndarray (K, S)
+        Each source's contribution to cov(lat, lon).
+    source_own_var : ndarray (K, S)
+        Each source's contribution to the variance of its own state.
+    elapsed_s : float
+    steps : int
+        Internal steps taken.
+    """
+
+    time: np.ndarray
+    model: ErrorModel
+    lat: np.ndarray
+    alt: np.ndarray
+    core_cov: np.ndarray
+    state_var: np.ndarray
+    sources: tuple[Source, ...]
+    source_core_var: np.ndarray | None
+    source_latlon: np.ndarray | None
+    source_own_var: np.ndarray | None
+    elapsed_s: float
+    steps: int
+
+
+def internal_grid(flight, times: np.ndarray, max_step: float, max_angle: float) -> np.ndarray:
+    """Internal step times: outputs, phase boundaries, bounded steps."""
+    edges = {0.0, float(flight.duration)}
+    edges.update(float(t) for t in times)
+    limits = []
+    for phase in flight.phases:
+        edges.add(phase.t0)
+        edges.add(phase.t1)
+        tau = np.linspace(0.0, phase.t1 - phase.t0, 5)
+        kin = phase.kinematics(tau)
+        rate = np.max(np.abs(kin.heading_rate) + np.abs(kin.pitch_rate) + np.abs(kin.roll_rate))
+        limits.append((phase.t0, phase.t1, min(max_step, max_angle / rate) if rate > 0
+                       else max_step))
+    grid = np.array(sorted(edges))
+    grid = grid[np.concatenate([[True], np.diff(grid) > 1e-9])]
+    out = [grid[:1]]
+    starts = np.array([lim[0] for lim in limits])
+    for a, b in zip(grid[:-1], grid[1:]):
+        k = int(np.clip(np.searchsorted(starts, 0.5 * (a + b), side="right") - 1, 0,
+                        len(limits) - 1))
+        n = max(1, int(np.ceil((b - a) / limits[k][2] - 1e-9)))
+        out.append(a + (b - a) * np.arange(1, n + 1) / n)
+    full = np.concatenate(out)
+    full[-1] = grid[-1]
+    return full
+
+
+def _initial_state(model: ErrorModel, flight, sources):
+    """P0 (n x n) and each source's initial (P_cc, p_cs, p_ss).
+
+    A source j starts with sigma_j^2 sum_k w_k t_k t_k' (t_k = T_k e_j) over the
+    alignment maps, so the sources add up to P0 also for a random heading.
+    """
+    traj0 = flight.sample(np.array([0.0]))
+    P0 = initial_covariance(model, traj0)
+    T, weights = alignment_maps(model, traj0)
+    nc = model.n_core
+    S = len(sources)
+    p_cc = np.zeros((S, nc, nc))
+    p_cs = np.zeros((S, nc))
+    p_ss = np.zeros(S)
+    for i, src in enumerate(sources):
+        if src.kind != "initial":
+            continue
+        sigma2 = model.layout.states[src.index].sigma0 ** 2
+        t = T[:, :nc, src.index]                                   # (K, nc)
+        p_cc[i] = sigma2 * np.einsum("k,ki,kj->ij", weights, t, t)
+        if src.index >= nc:
+            p_cs[i] = sigma2 * weights @ t
+            p_ss[i] = sigma2
+    return P0, p_cc, p_cs, p_ss
+
+
+def propagate(model: ErrorModel, flight, times, *, max_step: float = 10.0,
+              max_angle: float = 0.05, budget: bool = True, chunk: int = 2048,
+              progress=None) -> CovarianceResult:
+    """Propagate the covariance of ``model`` along ``flight``, reporting at ``times``.
+
+    Parameters
+    ----------
+    model : ErrorModel
+    flight : covins.profile.Flight
+    times : array_like
+        Increasing output times in [0, flight.duration], s.
+    max_step : float
+        Longest internal step, s.
+    max_angle : float
+        Largest heading + pitch + roll change in one step, rad (keeps the
+        Magnus error small where the sensor axes turn).
+    budget : bool
+        Also propagate every source separately.
+    chunk : int
+        Steps discretised at once (memory vs speed).
+    progress : callable, optional
+        Called as progress(done_steps, total_steps).
+
+    Returns
+    -------
+    CovarianceResult
+    """
+    start_clock = _time.perf_counter()
+    times = np.asarray(times, dtype=float)
+    if times.ndim != 1 or times.size == 0 or np.any(np.diff(times) <= 0):
+        raise ValueError("output times must be a non-empty increasing 1-D array")
+    if times[0] < 0 or times[-1] > flight.duration + 1e-9:
+        raise ValueError(f"output times must lie in [0, {flight.duration:g}] s")
+    grid = internal_grid(flight, times, max_step, max_angle)
+    record = np.searchsorted(grid, times - 1e-9)
+    nc, n = model.n_core, model.layout.size
+    ns = n - nc
+    sources = model_sources(model, tilts_are_sources=model.alignment.mode == "none")
+    P0, src_cc, src_cs, src_ss = _initial_state(model, flight, sources)
+    src_state = np.array([s.index - nc if s.index >= nc else ns for s in sources], dtype=int)
+    src_noise = np.array([s.kind == "noise" for s in sources])
+
+    p_cc, p_cs, p_ss = P0[:nc, :nc].copy(), P0[:nc, nc:].copy(), np.diag(P0)[nc:].copy()
+    K, S = times.size, len(sources)
+    out_cc = np.empty((K, nc, nc))
+    out_var = np.empty((K, n))
+    b_core = np.empty((K, S, nc)) if budget else None
+    b_latlon = np.empty((K, S)) if budget else None
+    b_own = np.empty((K, S)) if budget else None
+    noise_states = np.array(sorted({s.index - nc for s in sources if s.kind == "noise"}),
+                            dtype=int)
+    noise_src = np.nonzero(src_noise)[0]                  # sources that are noises
+    noise_j = src_state[noise_src]                        # their states (into s)
+    noise_k = np.searchsorted(noise_states, noise_j)      # their slots in q_cc
+    own_core = np.array([min(s.index, nc - 1) for s in sources], dtype=int)
+    own_is_core = src_state == ns
+
+    def save(k):
+        out_cc[k] = p_cc
+        out_var[k, :nc] = np.diag(p_cc)
+        out_var[k, nc:] = p_ss
+        if budget:
+            b_core[k] = np.diagonal(src_cc, axis1=1, axis2=2)
+            b_latlon[k] = src_cc[:, 1, 0]
+            b_own[k] = np.where(own_is_core, src_cc[np.arange(S), own_core, own_core], src_ss)
+
+    k_out = 0
+    if record[0] == 0:
+        save(0)
+        k_out = 1
+    steps = grid.size - 1
+    gather = np.append(np.arange(ns), ns)          # index ns -> zero column
+    for lo in range(0, steps, chunk):
+        hi = min(steps, lo + chunk)
+        t0, h = grid[lo:hi], np.diff(grid[lo:hi + 1])
+        g1 = flight.sample(t0 + GAUSS2[0] * h, phase=None)
+        g2 = flight.sample(t0 + GAUSS2[1] * h, phase=None)
+        m1, m2 = model.evaluate(g1), model.evaluate(g2)
+        ops = structured_step(h, m1.core, m2.core, m1.coupling, m2.coupling, m1.decay,
+                              m2.decay, m1.noise[:, nc:], m2.noise[:, nc:], noise_states)
+        zero_col = np.zeros((hi - lo, nc, 1))
+        phi_b_ext = np.concatenate([ops.phi_b, zero_col], axis=2)
+        phi_d_ext = np.concatenate([ops.phi_d, np.ones((hi - lo, 1))], axis=1)
+        for i in range(hi - lo):
+            a, b, d = ops.phi_a[i], ops.phi_b[i], ops.phi_d[i]
+            # total
+            ab = a @ p_cs @ b.T
+            p_cc = a @ p_cc @ a.T + ab + ab.T + (b * p_ss) @ b.T + ops.q_cc[i].sum(axis=0)
+            p_cc = 0.5 * (p_cc + p_cc.T)
+            p_cs = (a @ p_cs + b * p_ss) * d + ops.q_cs[i]
+            p_ss = d * d * p_ss + ops.q_ss[i]
+            if budget:
+                bj = phi_b_ext[i][:, src_state].T                # (S, nc)
+                dj = phi_d_ext[i][src_state]                     # (S,)
+                acs = src_cs @ a.T                               # (S, nc): a p_cs
+                cross = acs[:, :, None] * bj[:, None, :]
+                src_cc = (a @ src_cc @ a.T + cross + np.swapaxes(cross, 1, 2)
+                          + src_ss[:, None, None] * bj[:, :, None] * bj[:, None, :])
+                src_cs = (acs + bj * src_ss[:, None]) * dj[:, None]
+                src_ss = dj * dj * src_ss
+                src_cc[noise_src] += ops.q_cc[i, noise_k]
+                src_cs[noise_src] += ops.q_cs[i][:, noise_j].T
+                src_ss[noise_src] += ops.q_ss[i, noise_j]
+                src_cc = 0.5 * (src_cc + np.swapaxes(src_cc, 1, 2))
+            step = lo + i + 1
+            while k_out < K and record[k_out] == step:
+                save(k_out)
+                k_out += 1
+        if progress is not None:
+            progress(hi, steps)
+    at = flight.sample(times)
+    return CovarianceResult(times, model, at.lat, at.alt, out_cc, out_var, sources,
+                            b_core, b_latlon, b_own, _time.perf_counter() - start_clock, steps)

@@ -1,0 +1,71 @@
+"""Independent error sources of a model: initial conditions and noises.
+
+Every source is independent of every other, so each contributes its own
+covariance and the total is their sum (error budget by linearity):
+
+- an *initial* source is one state's initial value (sigma0 > 0). With a
+  ground alignment it also sets the initial tilts through the alignment map T
+  (x0 = T x_o), so its initial covariance is sigma0^2 t t' with t = T e_j;
+- a *noise* source is the white noise driving one random-walk or Markov state.
+
+The initial tilts themselves are not sources when the model is aligned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from covins.models.model import ErrorModel
+
+__all__ = ["Source", "model_sources"]
+
+
+@dataclass(frozen=True)
+class Source:
+    """One independent source.
+
+    Attributes
+    ----------
+    name : str
+        ``"<state> initial"`` or ``"<state> noise"``.
+    state : str
+        The state it belongs to.
+    kind : str
+        ``"initial"`` or ``"noise"``.
+    group : str
+        The budget group (from the model file).
+    index : int
+        Position of the state in the layout.
+    """
+
+    name: str
+    state: str
+    kind: str
+    group: str
+    index: int
+
+
+def model_sources(model: ErrorModel, tilts_are_sources: bool) -> tuple[Source, ...]:
+    """All sources of a model with nonzero strength, in layout order."""
+    group_of = {name: group for group, names in model.groups().items() for name in names}
+    out = []
+    for k, state in enumerate(model.layout.states):
+        is_tilt = state.name.startswith("core.tilt_")
+        if state.sigma0 > 0 and (tilts_are_sources or not is_tilt):
+            out.append(Source(f"{state.name} initial", state.name, "initial",
+                              group_of[state.name], k))
+        if state.kind == "random_walk" and state.noise > 0 or \
+                state.kind == "markov" and state.sigma0 > 0:
+            out.append(Source(f"{state.name} noise", state.name, "noise",
+                              group_of[state.name], k))
+    return tuple(out)
+
+
+def source_groups(sources) -> dict[str, np.ndarray]:
+    """Group name -> indices of its sources, in first-seen order."""
+    groups: dict[str, list[int]] = {}
+    for i, s in enumerate(sources):
+        groups.setdefault(s.group, []).append(i)
+    return {g: np.array(v) for g, v in groups.items()}
