@@ -40,6 +40,61 @@ def _cmd_profile(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Progress:
+    """Progress on stderr: a line every 10 % of the internal steps."""
+
+    def __init__(self, label: str) -> None:
+        self.label, self.last = label, -1
+
+    def __call__(self, done: int, total: int) -> None:
+        tenth = int(10 * done / max(total, 1))
+        if tenth != self.last:
+            self.last = tenth
+            print(f"{self.label}: {100 * done / max(total, 1):5.1f} % ({done}/{total} steps)",
+                  file=sys.stderr, flush=True)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from covins.outputs import atomic_directory
+    from covins.study import load_study, run_study
+    from covins.study_export import summary, write_study
+
+    from covins.inputfiles import read_toml
+
+    if "case" in read_toml(args.study, "studies")[0]:
+        return _run_validation(args)
+    study = load_study(args.study, args.set or [])
+    run = run_study(study, progress=_Progress(study.name))
+    with atomic_directory(args.out) as tmp:
+        write_study(run, tmp)
+    info = summary(run)
+    if args.json:
+        print(json.dumps(info, indent=2))
+    else:
+        print(f"{study.name}: {len(study.model.layout)} states, {info['final_time_s']:.1f} s, "
+              f"{len(run.budget)} sources, {info['elapsed_s']:.2f} s -> {args.out}")
+        for name, value in info["outputs"].items():
+            print(f"  {name:<16} {value:14.6g} {run.units[name]}")
+    return 0
+
+
+def _run_validation(args: argparse.Namespace) -> int:
+    """A single-error validation study (pinson-validation): responses per run."""
+    from covins.models.validation import load_validation_study, write_responses
+    from covins.outputs import atomic_directory
+
+    if args.set:
+        raise InputError("--set is not available for validation studies", source=args.study)
+    study = load_validation_study(args.study)
+    with atomic_directory(args.out) as tmp:
+        files = write_responses(study, tmp)
+    info = {"study": study.name, "runs": [r.name for r in study.runs],
+            "cases": [c.name for c in study.cases], "files": [f.name for f in files]}
+    print(json.dumps(info, indent=2) if args.json else
+          f"{study.name}: {len(study.runs)} runs x {len(study.cases)} cases -> {args.out}")
+    return 0
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     from covins.inputfiles import builtin_files, read_toml
     from covins.models import load_model
@@ -92,6 +147,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", action="store_true", help="also write PNG figures")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(run=_cmd_profile)
+
+    p = sub.add_parser("run", help="run a covariance study: sigmas and error budget")
+    p.add_argument("study", help="a built-in study name (see `covins list`) or a TOML file")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a study key, e.g. mission.alignment_heading=\"315 deg\"")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(run=_cmd_run)
 
     p = sub.add_parser("list", help="list the built-in missions, models and studies")
     p.add_argument("--json", action="store_true", help="print as JSON")

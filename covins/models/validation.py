@@ -64,7 +64,7 @@ class ValidationStudy:
 
 
 def load_validation_study(name: str = "pinson-validation") -> ValidationStudy:
-    """Load a built-in single-error validation study."""
+    """Load a single-error validation study (built-in name or path)."""
     data, source = read_toml(name, "studies")
     head = data["study"]
     runs = tuple(ValidationRun(r["name"], load_model(r["model"]),
@@ -108,3 +108,25 @@ def single_error_responses(study: ValidationStudy, run: ValidationRun
     for i in range(steps):
         out[i + 1] = phi @ out[i]
     return times, {case.name: out[:, :, k] for k, case in enumerate(study.cases)}
+
+
+def write_responses(study: ValidationStudy, folder) -> list:
+    """Write ``responses_<run>.csv`` per run: time and every state of every case,
+    in report units (columns ``<case> | <state> [unit]``)."""
+    from pathlib import Path
+
+    from covins.units import from_si
+
+    files = []
+    for run in study.runs:
+        times, responses = single_error_responses(study, run)
+        names, columns = ["time_s"], [times]
+        for case in study.cases:
+            for k, state in enumerate(run.model.layout.states):
+                names.append(f"{case.name} | {state.name} [{state.unit}]")
+                columns.append(from_si(responses[case.name][:, k], state.unit))
+        path = Path(folder) / f"responses_{run.name.replace(' ', '_')}.csv"
+        np.savetxt(path, np.column_stack(columns), delimiter=",", header=",".join(names),
+                   comments="", fmt="%.10g")
+        files.append(path)
+    return files

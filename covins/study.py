@@ -1,0 +1,283 @@
+"""Studies: a model, a mission, the sources on, and what to report.
+
+A study file (TOML) or a built-in study (``c130a-total``)::
+
+    [study]
+    name = "c130a-total"
+    model = "sign3"                 # built-in name or path
+    mission = "c130a"               # built-in name or path
+    outputs = ["cep_nm", "alt_ft"]  # see covins.covariance.outputs
+    step = "1 s"                    # output grid (plus segment ends)
+    at = ["3600 s"]                 # extra output times
+    budget_at = "end"               # "end" or a time
+
+    [sources]                       # scale or switch off sources by name
+    scale = { "gyro drift" = 0.5 }
+    off = ["gravity"]
+
+    [mission]
+    alignment_heading = "315 deg"   # overrides the model's alignment heading
+
+    [vibration]
+    model = "none"
+
+    [propagation]
+    max_step = "10 s"
+    max_angle = "0.05 rad"
+
+Every key can be overridden from the command line with ``--set KEY=VALUE``
+(``--set mission.alignment_heading="315 deg"``).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+
+import numpy as np
+
+from covins.errors import InputError
+from covins.inputfiles import read_toml
+from covins.models import Alignment, ErrorModel, load_model
+from covins.profile import Flight, fly, load_mission
+from covins.units import UnitError, parse_quantity
+
+__all__ = ["Study", "load_study", "study_from_dict", "apply_overrides", "output_times"]
+
+_KEYS = {
+    "study": {"name", "description", "model", "mission", "outputs", "step", "at", "budget_at"},
+    "sources": {"scale", "off"},
+    "mission": {"alignment_heading"},
+    "vibration": {"model", "phases"},
+    "propagation": {"max_step", "max_angle"},
+    "requirement": None,
+}
+
+
+@dataclass(frozen=True)
+class Study:
+    """A resolved study: the model with its sources set, the flight, the outputs."""
+
+    name: str
+    description: str
+    model: ErrorModel
+    flight: Flight
+    outputs: tuple[str, ...]
+    times: np.ndarray
+    budget_at: float
+    max_step: float
+    max_angle: float
+    source: str
+    requirements: tuple[dict, ...] = ()
+
+
+def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
+    """Apply ``KEY=VALUE`` overrides (dotted keys; VALUE read as TOML, else a string)."""
+    data = copy.deepcopy(data)
+    for item in overrides:
+        if "=" not in item:
+            raise InputError(f"--set expects KEY=VALUE, got {item!r}", source=source)
+        key, text = item.split("=", 1)
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        table = data
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            table = table.setdefault(part, {})
+            if not isinstance(table, dict):
+                raise InputError(f"--set {key}: {part!r} is not a table", source=source)
+        table[parts[-1]] = value
+    return data
+
+
+def load_study(name_or_path, overrides: list[str] = ()) -> Study:
+    """Load a built-in study or a study file, with command-line overrides."""
+    data, source = read_toml(name_or_path, "studies")
+    return study_from_dict(apply_overrides(data, list(overrides), source), source)
+
+
+def _quantity(table: dict, key: str, kind: str, source: str, where: str, default=None):
+    if key not in table:
+        if default is None:
+            raise InputError(f"missing; expected {kind}", source=source, where=where, key=key)
+        return default
+    try:
+        return parse_quantity(table[key], kind)
+    except UnitError as exc:
+        raise InputError(str(exc), source=source, where=where, key=key) from None
+
+
+def output_times(flight: Flight, step: float, extra=()) -> np.ndarray:
+    """The output grid: every ``step`` s, the segment ends, extra times, the end."""
+    times = np.arange(0.0, flight.duration, step)
+    times = np.concatenate([times, flight.segment_ends, np.asarray(extra, dtype=float),
+                            [flight.duration]])
+    times = np.unique(np.round(times, 9))
+    return times[(times >= 0) & (times <= flight.duration)]
+
+
+def study_from_dict(data: dict, source: str = "<study>") -> Study:
+    """Resolve a parsed study: load model and mission, apply sources, check outputs."""
+    from covins.covariance.outputs import output_names
+
+    for table, value in data.items():
+        if table not in _KEYS:
+            raise InputError(f"unknown table; expected {', '.join(_KEYS)}", source=source,
+                             key=table)
+        allowed = _KEYS[table]
+        if allowed is not None:
+            if not isinstance(value, dict):
+                raise InputError("expected a table", source=source, key=table)
+            for key in value:
+                if key not in allowed:
+                    raise InputError(f"unknown key; expected one of {', '.join(sorted(allowed))}",
+                                     source=source, where=f"[{table}]", key=key)
+    head = data.get("study", {})
+    where = "[study]"
+    for key in ("model", "mission"):
+        if key not in head:
+            raise InputError("missing", source=source, where=where, key=key)
+    try:
+        model = load_model(head["model"])
+    except InputError as exc:
+        raise InputError(f"cannot load model: {exc}", source=source, where=where,
+                         key="model") from None
+    try:
+        flight = fly(load_mission(head["mission"]))
+    except InputError as exc:
+        raise InputError(f"cannot load mission: {exc}", source=source, where=where,
+                         key="mission") from None
+
+    heading = data.get("mission", {}).get("alignment_heading")
+    if heading is not None:
+        if heading not in ("mission", "uniform"):
+            heading = _quantity(data["mission"], "alignment_heading", "angle", source,
+                                "[mission]")
+        model = dataclasses.replace(model, alignment=Alignment(model.alignment.mode, heading))
+
+    sources = data.get("sources", {})
+    scale = dict(sources.get("scale", {}))
+    for name in sources.get("off", []):
+        scale[name] = 0.0
+    try:
+        model = model.scaled({k: float(v) for k, v in scale.items()})
+    except InputError as exc:
+        raise InputError(exc.detail, source=source, where="[sources]", key=exc.key) from None
+    except (TypeError, ValueError):
+        raise InputError("scale factors must be numbers", source=source, where="[sources]",
+                         key="scale") from None
+
+    known = output_names(model)
+    outputs = head.get("outputs", ["north_nm", "east_nm", "radial_nm", "cep_nm",
+                                   "cep_rate_nmph", "alt_ft", "vel_e_fps", "vel_n_fps",
+                                   "vel_u_fps", "tilt_e_arcsec", "tilt_n_arcsec",
+                                   "azimuth_arcmin"])
+    for name in outputs:
+        if name not in known:
+            raise InputError(f"unknown output {name!r}; expected one of {', '.join(known[:15])}, "
+                             "or state:<state name>", source=source, where=where,
+                             key="outputs")
+    vibration = data.get("vibration", {}).get("model", "none")
+    if vibration != "none":
+        raise InputError(f"vibration model {vibration!r} is not available yet (only 'none')",
+                         source=source, where="[vibration]", key="model")
+
+    step = _quantity(head, "step", "time", source, where, 1.0)
+    if not step > 0:
+        raise InputError("step must be positive", source=source, where=where, key="step")
+    extra = []
+    for k, text in enumerate(head.get("at", [])):
+        try:
+            extra.append(parse_quantity(text, "time"))
+        except UnitError as exc:
+            raise InputError(str(exc), source=source, where=where, key=f"at[{k}]") from None
+    if any(b <= a for a, b in zip(extra, extra[1:])):
+        raise InputError("output times in 'at' must be increasing", source=source,
+                         where=where, key="at")
+    if any(t < 0 or t > flight.duration for t in extra):
+        raise InputError(f"output times must lie in [0, {flight.duration:g}] s", source=source,
+                         where=where, key="at")
+    times = output_times(flight, step, extra)
+    budget_at = head.get("budget_at", "end")
+    budget_at = flight.duration if budget_at == "end" else _quantity(
+        head, "budget_at", "time", source, where)
+    prop = data.get("propagation", {})
+    max_step = _quantity(prop, "max_step", "time", source, "[propagation]", 10.0)
+    max_angle = _quantity(prop, "max_angle", "angle", source, "[propagation]", 0.05)
+    if not (max_step > 0 and 0 < max_angle <= math.pi):
+        raise InputError("max_step and max_angle must be positive", source=source,
+                         where="[propagation]", key="max_step")
+    return Study(name=str(head.get("name", source)), description=str(head.get("description", "")),
+                 model=model, flight=flight, outputs=tuple(outputs), times=times,
+                 budget_at=float(budget_at), max_step=max_step, max_angle=max_angle,
+                 source=source, requirements=tuple(data.get("requirement", [])))
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """What a study run produced, in report units (see ``units``).
+
+    Attributes
+    ----------
+    study : Study
+    result : covins.covariance.propagate.CovarianceResult
+    sigma : dict
+        Output name -> 1-sigma (or CEP, CEP rate) at every output time.
+    units : dict
+        Output name -> report unit.
+    budget : dict
+        Source name -> output name -> 1-sigma contribution at ``budget_time``.
+    group_budget : dict
+        Group -> output name -> the same for the group's sources together.
+    budget_time : float
+    groups : dict
+        Source name -> budget group.
+    """
+
+    study: Study
+    result: object
+    sigma: dict
+    units: dict
+    budget: dict
+    group_budget: dict
+    budget_time: float
+    groups: dict
+
+    @property
+    def final(self) -> dict:
+        return {name: float(values[-1]) for name, values in self.sigma.items()}
+
+
+def run_study(study: Study, progress=None) -> StudyResult:
+    """Propagate the study's covariance with its budget; tabulate in report units."""
+    from covins.covariance.outputs import output_budget, output_sigma, resolve
+    from covins.covariance.propagate import propagate
+    from covins.units import from_si
+
+    result = propagate(study.model, study.flight, study.times, max_step=study.max_step,
+                       max_angle=study.max_angle, budget=True, progress=progress)
+    at = int(np.argmin(np.abs(result.time - study.budget_at)))
+    groups = {s.name: s.group for s in result.sources}
+    group_names = list(dict.fromkeys(groups.values()))
+    membership = np.array([[s.group == g for s in result.sources] for g in group_names])
+    sigma, units, budget, group_budget = {}, {}, {}, {}
+
+    def report(values, unit):
+        return from_si(values, unit) if unit else values
+
+    for name in study.outputs:
+        unit = resolve(name, study.model).unit
+        units[name] = unit
+        sigma[name] = report(output_sigma(result, name), unit)
+        for src, value in zip(result.sources, report(output_budget(result, name, at), unit)):
+            budget.setdefault(src.name, {})[name] = float(value)
+        for group, value in zip(group_names, report(
+                output_budget(result, name, at, membership), unit)):
+            group_budget.setdefault(group, {})[name] = float(value)
+    return StudyResult(study, result, sigma, units, budget, group_budget,
+                       float(result.time[at]), groups)

@@ -1,0 +1,56 @@
+"""Files of a study run: sigma.csv, budget.csv, budget_groups.csv, summary.json."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from covins.study import StudyResult
+
+__all__ = ["write_study", "summary"]
+
+
+def summary(run: StudyResult) -> dict:
+    """The JSON summary: final sigmas, the budget at the budget time, timing."""
+    result = run.result
+    return {
+        "study": run.study.name,
+        "model": run.study.model.name,
+        "mission": run.study.flight.mission.name,
+        "final_time_s": float(result.time[-1]),
+        "units": run.units,
+        "outputs": run.final,
+        "budget_time_s": run.budget_time,
+        "budget": run.budget,
+        "group_budget": run.group_budget,
+        "groups": run.groups,
+        "elapsed_s": float(result.elapsed_s),
+        "internal_steps": int(result.steps),
+    }
+
+
+def write_study(run: StudyResult, folder: Path) -> list[Path]:
+    """Write the run's files into ``folder`` (a staging folder of the caller)."""
+    folder = Path(folder)
+    names = list(run.sigma)
+    table = np.column_stack([run.result.time] + [run.sigma[n] for n in names])
+    np.savetxt(folder / "sigma.csv", table, delimiter=",", header=",".join(["time_s"] + names),
+               comments="", fmt=["%.3f"] + ["%.10g"] * len(names))
+    final = run.final
+    with open(folder / "budget.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["source", "group"] + names)
+        for source, values in run.budget.items():
+            writer.writerow([source, run.groups[source]] + [f"{values[n]:.10g}" for n in names])
+        writer.writerow(["total", ""] + [f"{final[n]:.10g}" for n in names])
+    with open(folder / "budget_groups.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["group"] + names)
+        for group, values in run.group_budget.items():
+            writer.writerow([group] + [f"{values[n]:.10g}" for n in names])
+        writer.writerow(["total"] + [f"{final[n]:.10g}" for n in names])
+    (folder / "summary.json").write_text(json.dumps(summary(run), indent=2) + "\n")
+    return [folder / n for n in ("sigma.csv", "budget.csv", "budget_groups.csv", "summary.json")]
