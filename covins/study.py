@@ -54,7 +54,9 @@ _KEYS = {
     "vibration": {"model", "phases"},
     "propagation": {"max_step", "max_angle"},
     "requirement": None,
+    "allocation": {"objective", "fixed", "bounds", "weights", "costs"},
 }
+_REQUIREMENT_KEYS = {"output", "max", "at"}
 
 
 @dataclass(frozen=True)
@@ -71,7 +73,8 @@ class Study:
     max_step: float
     max_angle: float
     source: str
-    requirements: tuple[dict, ...] = ()
+    requirements: tuple = ()
+    allocation: dict = dataclasses.field(default_factory=dict)
 
 
 def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
@@ -212,10 +215,51 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
     if not (max_step > 0 and 0 < max_angle <= math.pi):
         raise InputError("max_step and max_angle must be positive", source=source,
                          where="[propagation]", key="max_step")
+    requirements = _requirements(data.get("requirement", []), model, flight, source)
+    times = np.unique(np.concatenate([times, [t for _, _, t in requirements]]))
+    allocation = dict(data.get("allocation", {}))
     return Study(name=str(head.get("name", source)), description=str(head.get("description", "")),
                  model=model, flight=flight, outputs=tuple(outputs), times=times,
                  budget_at=float(budget_at), max_step=max_step, max_angle=max_angle,
-                 source=source, requirements=tuple(data.get("requirement", [])))
+                 source=source, requirements=tuple(requirements), allocation=allocation)
+
+
+def _requirements(tables, model, flight, source) -> list[tuple[str, float, float]]:
+    """[[requirement]] tables -> (output, limit SI, time) triples."""
+    from covins.covariance.outputs import resolve
+    from covins.units import kind_of
+
+    out = []
+    if not isinstance(tables, list):
+        raise InputError("expected [[requirement]] tables", source=source, key="requirement")
+    for i, req in enumerate(tables):
+        where = f"requirement {i + 1}"
+        if not isinstance(req, dict):
+            raise InputError("expected a table", source=source, where=where)
+        for key in req:
+            if key not in _REQUIREMENT_KEYS:
+                raise InputError(f"unknown key; expected one of {', '.join(sorted(_REQUIREMENT_KEYS))}",
+                                 source=source, where=where, key=key)
+        name = req.get("output")
+        try:
+            output = resolve(str(name), model)
+        except KeyError:
+            raise InputError(f"unknown output {name!r}", source=source, where=where,
+                             key="output") from None
+        try:  # a Kind compares dimensions, so the report unit itself can stand as reference
+            limit = parse_quantity(req.get("max"), kind_of(output.unit, f"a limit in {output.unit}"))
+        except UnitError as exc:
+            raise InputError(str(exc), source=source, where=where, key="max") from None
+        if not limit > 0:
+            raise InputError("a requirement must be positive", source=source, where=where,
+                             key="max")
+        at = req.get("at", "end")
+        t = flight.duration if at == "end" else _quantity(req, "at", "time", source, where)
+        if not 0 < t <= flight.duration:
+            raise InputError(f"requirement time must lie in (0, {flight.duration:g}] s",
+                             source=source, where=where, key="at")
+        out.append((output.name, limit, float(t)))
+    return out
 
 
 @dataclass(frozen=True)
@@ -237,6 +281,13 @@ class StudyResult:
     budget_time : float
     groups : dict
         Source name -> budget group.
+    elasticity : dict
+        Source name -> output name -> d ln(output) / d ln(sigma of the source).
+    what_if : dict
+        Source name -> "x0.5" / "x2" -> output name -> value (report units).
+    allocation : dict or None
+        With requirements: source name -> allowed factor on its sigma, and the
+        outputs it gives.
     """
 
     study: Study
@@ -247,6 +298,9 @@ class StudyResult:
     group_budget: dict
     budget_time: float
     groups: dict
+    elasticity: dict = dataclasses.field(default_factory=dict)
+    what_if: dict = dataclasses.field(default_factory=dict)
+    allocation: dict | None = None
 
     @property
     def final(self) -> dict:
@@ -279,5 +333,43 @@ def run_study(study: Study, progress=None) -> StudyResult:
         for group, value in zip(group_names, report(
                 output_budget(result, name, at, membership), unit)):
             group_budget.setdefault(group, {})[name] = float(value)
+    from covins.covariance.sensitivity import Requirement, allocate, elasticities, what_if
+
+    names = list(study.outputs)
+    elastic = elasticities(result, names, at)
+    factors = (0.5, 2.0)
+    table = what_if(result, names, factors, at)
+    elasticity = {src.name: {n: float(elastic[j, o]) for o, n in enumerate(names)}
+                  for j, src in enumerate(result.sources)}
+    whatif = {src.name: {f"x{k:g}": {n: float(report(table[j, f, o], units[n]))
+                                      for o, n in enumerate(names)}
+                         for f, k in enumerate(factors)}
+              for j, src in enumerate(result.sources)}
+    allocation = None
+    if study.requirements:
+        reqs = [Requirement(name, limit, int(np.argmin(np.abs(result.time - t))))
+                for name, limit, t in study.requirements]
+        opts = study.allocation
+        objective = opts.get("objective", "largest sigmas")
+        costs = None
+        if objective == "least cost":
+            costs = [float(opts.get("costs", {}).get(s.name, opts.get("costs", {}).get(
+                s.group, 1.0))) for s in result.sources]
+        weights = [float(opts.get("weights", {}).get(s.name, opts.get("weights", {}).get(
+            s.group, 1.0))) for s in result.sources]
+        bounds = tuple(float(b) for b in opts.get("bounds", (1e-2, 1e2)))
+        try:
+            alloc = allocate(result, reqs, weights=weights, costs=costs,
+                             fixed=tuple(opts.get("fixed", ())), bounds=bounds)
+        except InputError as exc:
+            raise InputError(exc.detail, source=study.source, where="[[requirement]]",
+                             key="max") from None
+        allocation = {
+            "objective": alloc.objective,
+            "conservative_cep": alloc.conservative,
+            "scale": {s.name: float(f) for s, f in zip(result.sources, alloc.scale)},
+            "outputs": {n: float(report(v, resolve(n, study.model).unit))
+                        for n, v in alloc.outputs.items()},
+        }
     return StudyResult(study, result, sigma, units, budget, group_budget,
-                       float(result.time[at]), groups)
+                       float(result.time[at]), groups, elasticity, whatif, allocation)

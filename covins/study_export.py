@@ -27,6 +27,9 @@ def summary(run: StudyResult) -> dict:
         "budget": run.budget,
         "group_budget": run.group_budget,
         "groups": run.groups,
+        "elasticity": run.elasticity,
+        "what_if": run.what_if,
+        "allocation": run.allocation,
         "elapsed_s": float(result.elapsed_s),
         "internal_steps": int(result.steps),
     }
@@ -52,5 +55,21 @@ def write_study(run: StudyResult, folder: Path) -> list[Path]:
         for group, values in run.group_budget.items():
             writer.writerow([group] + [f"{values[n]:.10g}" for n in names])
         writer.writerow(["total"] + [f"{final[n]:.10g}" for n in names])
+    with open(folder / "sensitivity.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["source", "group"] + [f"elasticity {n}" for n in names]
+                        + [f"{n} x{k}" for k in ("0.5", "2") for n in names])
+        for source, values in run.elasticity.items():
+            writer.writerow([source, run.groups[source]] + [f"{values[n]:.6g}" for n in names]
+                            + [f"{run.what_if[source][k][n]:.10g}" for k in ("x0.5", "x2")
+                               for n in names])
+    files = ["sigma.csv", "budget.csv", "budget_groups.csv", "sensitivity.csv", "summary.json"]
+    if run.allocation is not None:
+        with open(folder / "allocation.csv", "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["source", "group", "sigma_factor"])
+            for source, factor in run.allocation["scale"].items():
+                writer.writerow([source, run.groups[source], f"{factor:.6g}"])
+        files.append("allocation.csv")
     (folder / "summary.json").write_text(json.dumps(summary(run), indent=2) + "\n")
-    return [folder / n for n in ("sigma.csv", "budget.csv", "budget_groups.csv", "summary.json")]
+    return [folder / n for n in files]

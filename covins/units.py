@@ -60,6 +60,7 @@ class Kind:
         Name used in messages ("angle", "speed", ...).
     si_unit : str
         The internal unit, e.g. ``"m/s"``, ``"rad*s/m"``; ``""`` for a ratio.
+        Any unit of the same dimension serves as the reference (``"nmi/hr"``).
     example : str
         An example string shown in error messages.
     """
