@@ -22,7 +22,7 @@ from scipy import integrate, stats
 from covins.cli import main
 from covins.covariance.outputs import circular_error_probable, output_sigma
 from covins.covariance.propagate import propagate
-from covins.covariance.sensitivity import Requirement, allocate, elasticities, what_if
+from covins.covariance.sensitivity import Requirement, allocate
 from covins.errors import InputError
 from covins.study import load_study, run_study, study_from_dict
 

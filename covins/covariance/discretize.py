@@ -151,9 +151,9 @@ class StepOperators:
     phi_d : (N, n_s)
     q_ss : (N, n_s)
     q_cs : (N, n_c, n_s)
-    q_cc : (N, n_s, n_c, n_c)
-        Only for the states listed in ``noisy`` (zeros elsewhere are not stored):
-        q_cc[:, k] belongs to state ``noisy[k]``.
+    q_cc : (N, k, n_c, n_c)
+        Only for the states listed in ``noisy``: q_cc[:, k] belongs to state
+        ``noisy[k]``.
     noisy : ndarray of int
         Indices (into s) of the states with noise.
     """
@@ -222,12 +222,14 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy) -> StepOperators:
 
         q_ss = q h phi_1(2 delta),
         q_cs = q h sum_i Omega_a^i omega_b[:, j] int_0^1 s^{i+1} phi_{i+1}(s delta) e^{delta s} ds,
-        q_cc = q h sum_{i,k<=1} Omega_a^i w w' Omega_a'^k int_0^1 s^{i+k+2} phi_{i+1} phi_{k+1} ds.
+        q_cc = q h sum_{i,k} Omega_a^i w w' Omega_a'^k int_0^1 s^{i+k+2} phi_{i+1} phi_{k+1} ds,
 
-    q_cc is kept to first order in Omega_a: it is O(q |b|^2 h^3) per step, a
-    share of order (h / T)^2 of the accumulated covariance, and its neglected
-    part is of relative order |Omega_a|^2 (below 1e-2) of that. The scalar integrals are power series in delta
-    with exact rational coefficients (20 terms: rounding for |delta| <= 0.5).
+    of which only the leading term i = k = 0 is kept: q_cc is O(q |b|^2 h^3)
+    per step, a share of order (h / T)^2 of the accumulated covariance (about
+    1e-9 for 1 s steps over hours), and the neglected terms are of relative
+    order |Omega_a| (a few per cent) of that. The scalar
+    integrals are power series in delta with exact rational coefficients
+    (20 terms: rounding for |delta| <= 0.5).
     The Taylor sums stop when the balanced norm of Omega_a makes the next
     term smaller than 1e-17.
     """
@@ -241,35 +243,27 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy) -> StepOperators:
     terms = _taylor_terms(omega_a)
 
     n, nc = omega_a.shape[:2]
-    ns = omega_b.shape[2]
     noisy = np.asarray(noisy, dtype=int)
     # columns that decay within this chunk (Markov states in motion) take the
-    # delta-weighted sums; all others have phi_{i+1}(0) = 1/(i+1)!, summed by Horner.
+    # delta-weighted sums; all others have phi_{i+1}(0) = 1/(i+1)!: phi_1(Omega_a) omega_b.
     decaying = np.nonzero(np.any(delta != 0, axis=0))[0]
-    still = np.setdiff1d(np.arange(ns), decaying)
     special = np.union1d(decaying, noisy)            # columns whose Omega_a^i omega_b we keep
 
-    phi_a = np.broadcast_to(np.eye(nc), omega_a.shape).copy()
-    power = phi_a.copy()
+    # powers Omega_a^i, i = 0..terms: e^X = sum X^i / i!, phi_1(X) = sum X^i / (i+1)!
+    powers = np.empty((n, terms + 1, nc, nc))
+    powers[:, 0] = np.eye(nc)
     for i in range(1, terms + 1):
-        power = power @ omega_a / i
-        phi_a += power
-    phi_b = np.empty_like(omega_b)
-    ob = omega_b[:, :, still]
-    acc = ob / math.factorial(terms + 1)
-    for i in range(terms - 1, -1, -1):              # sum_i Omega_a^i omega_b / (i+1)!
-        acc = ob / math.factorial(i + 1) + omega_a @ acc
-    phi_b[:, :, still] = acc
-    w = omega_b[:, :, special]                       # Omega_a^i omega_b, special columns
-    w_terms = [w]
-    for i in range(1, terms + 1):
-        w = omega_a @ w
-        w_terms.append(w)
+        powers[:, i] = powers[:, i - 1] @ omega_a
+    inv_fact = np.array([1.0 / math.factorial(i) for i in range(terms + 2)])
+    phi_a = np.einsum("i,nijk->njk", inv_fact[:terms + 1], powers)
+    phi_1 = np.einsum("i,nijk->njk", inv_fact[1:terms + 2], powers)
+    phi_b = phi_1 @ omega_b       # exact for the still columns; decaying ones follow
+    w_all = powers @ omega_b[:, None, :, special]    # (N, terms + 1, nc, k): Omega_a^i omega_b
     pos = np.searchsorted(special, decaying)
     if decaying.size:
         phis = phi_functions(delta[:, decaying], terms + 1)          # (N, m, terms + 2)
-        phi_b[:, :, decaying] = sum(wi[:, :, pos] * phis[:, None, :, i + 1]
-                                    for i, wi in enumerate(w_terms))
+        phi_b[:, :, decaying] = np.einsum("nijm,nmi->njm", w_all[..., pos],
+                                          phis[..., 1:terms + 2])
     phi_d = np.exp(delta)
 
     q = 0.5 * (q1 + q2)
@@ -278,13 +272,19 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy) -> StepOperators:
     q_ss = np.zeros_like(q)
     q_ss[:, noisy] = qh * phi_functions(2 * dn, 1)[..., 1]
     pos = np.searchsorted(special, noisy)
-    i_cs = _poly(_qcs_coefficients(terms), dn)                      # (N, k, terms + 1)
     q_cs = np.zeros_like(phi_b)
-    q_cs[:, :, noisy] = sum(wi[:, :, pos] * (qh * i_cs[..., i])[:, None, :]
-                            for i, wi in enumerate(w_terms))
-    low = min(1, terms)
-    j_cc = _poly(_qcc_coefficients(low), dn) * qh[..., None, None]  # (N, k, low+1, low+1)
-    w_low = np.stack([np.moveaxis(w_terms[i][:, :, pos], 2, 1) for i in range(low + 1)],
-                     axis=-1)                                        # (N, k, nc, L)
-    q_cc = (w_low @ j_cc) @ np.swapaxes(w_low, -1, -2)   # symmetric, as j_cc is in (i, k)
+    moving = np.isin(noisy, decaying)
+    if (~moving).any():   # delta = 0: sum_i Omega_a^i / ((i+1)! (i+2)) applied to omega_b
+        c0 = _qcs_coefficients(terms)[:, 0]
+        psi = np.einsum("i,nijk->njk", c0, powers)
+        cols = noisy[~moving]
+        q_cs[:, :, cols] = (psi @ omega_b[:, :, cols]) * qh[:, None, ~moving]
+    if moving.any():
+        i_cs = _poly(_qcs_coefficients(terms), dn[:, moving])           # (N, m, terms + 1)
+        w_m = w_all[..., pos[moving]]                                   # (N, T, nc, m)
+        q_cs[:, :, noisy[moving]] = ((w_m * np.swapaxes(i_cs, 1, 2)[:, :, None, :]).sum(axis=1)
+                                     * qh[:, None, moving])
+    j00 = _poly(_qcc_coefficients(0)[0, 0], dn) * qh                 # (N, k)
+    w0 = np.moveaxis(omega_b[:, :, noisy], 2, 1)                     # (N, k, nc)
+    q_cc = j00[..., None, None] * w0[..., :, None] * w0[..., None, :]
     return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, noisy)

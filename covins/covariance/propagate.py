@@ -28,10 +28,12 @@ positive semidefinite by construction).
 from __future__ import annotations
 
 import time as _time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
+from covins.covariance._recursion import advance, advance_numpy
 from covins.covariance.discretize import GAUSS2, structured_step
 from covins.covariance.sources import Source, model_sources
 from covins.models.alignment import alignment_maps, initial_covariance
@@ -95,14 +97,16 @@ def internal_grid(flight, times: np.ndarray, max_step: float, max_angle: float) 
                        else max_step))
     grid = np.array(sorted(edges))
     grid = grid[np.concatenate([[True], np.diff(grid) > 1e-9])]
-    out = [grid[:1]]
     starts = np.array([lim[0] for lim in limits])
-    for a, b in zip(grid[:-1], grid[1:]):
-        k = int(np.clip(np.searchsorted(starts, 0.5 * (a + b), side="right") - 1, 0,
-                        len(limits) - 1))
-        n = max(1, int(np.ceil((b - a) / limits[k][2] - 1e-9)))
-        out.append(a + (b - a) * np.arange(1, n + 1) / n)
-    full = np.concatenate(out)
+    step_limit = np.array([lim[2] for lim in limits])
+    mids = 0.5 * (grid[:-1] + grid[1:])
+    phase = np.clip(np.searchsorted(starts, mids, side="right") - 1, 0, len(limits) - 1)
+    length = np.diff(grid)
+    pieces = np.maximum(1, np.ceil(length / step_limit[phase] - 1e-9).astype(int))
+    # interval k contributes grid[k] + length_k * (1..pieces_k) / pieces_k
+    owner = np.repeat(np.arange(length.size), pieces)
+    within = np.arange(owner.size) - np.repeat(np.cumsum(pieces) - pieces, pieces) + 1
+    full = np.concatenate([grid[:1], grid[owner] + length[owner] * within / pieces[owner]])
     full[-1] = grid[-1]
     return full
 
@@ -134,8 +138,8 @@ def _initial_state(model: ErrorModel, flight, sources):
 
 
 def propagate(model: ErrorModel, flight, times, *, max_step: float = 10.0,
-              max_angle: float = 0.05, budget: bool = True, chunk: int = 2048,
-              progress=None) -> CovarianceResult:
+              max_angle: float = 0.05, budget: bool = True, chunk: int = 512,
+              progress=None, compiled: bool = True) -> CovarianceResult:
     """Propagate the covariance of ``model`` along ``flight``, reporting at ``times``.
 
     Parameters
@@ -155,6 +159,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 10.0,
         Steps discretised at once (memory vs speed).
     progress : callable, optional
         Called as progress(done_steps, total_steps).
+    compiled : bool
+        Use the numba kernel for the time recursion (False: its numpy twin).
 
     Returns
     -------
@@ -178,71 +184,65 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 10.0,
     p_cc, p_cs, p_ss = P0[:nc, :nc].copy(), P0[:nc, nc:].copy(), np.diag(P0)[nc:].copy()
     K, S = times.size, len(sources)
     out_cc = np.empty((K, nc, nc))
-    out_var = np.empty((K, n))
-    b_core = np.empty((K, S, nc)) if budget else None
-    b_latlon = np.empty((K, S)) if budget else None
-    b_own = np.empty((K, S)) if budget else None
+    out_ss = np.empty((K, ns))
+    b_core = np.empty((K, S, nc))
+    b_latlon = np.empty((K, S))
+    b_own = np.empty((K, S))
     noise_states = np.array(sorted({s.index - nc for s in sources if s.kind == "noise"}),
                             dtype=int)
     noise_src = np.nonzero(src_noise)[0]                  # sources that are noises
     noise_j = src_state[noise_src]                        # their states (into s)
     noise_k = np.searchsorted(noise_states, noise_j)      # their slots in q_cc
     own_core = np.array([min(s.index, nc - 1) for s in sources], dtype=int)
-    own_is_core = src_state == ns
+    src = (src_cc, src_cs, src_ss, src_state, noise_src, noise_j, noise_k, own_core)
+    kernel = advance if compiled else advance_numpy
 
-    def save(k):
-        out_cc[k] = p_cc
-        out_var[k, :nc] = np.diag(p_cc)
-        out_var[k, nc:] = p_ss
-        if budget:
-            b_core[k] = np.diagonal(src_cc, axis1=1, axis2=2)
-            b_latlon[k] = src_cc[:, 1, 0]
-            b_own[k] = np.where(own_is_core, src_cc[np.arange(S), own_core, own_core], src_ss)
-
-    k_out = 0
-    if record[0] == 0:
-        save(0)
-        k_out = 1
+    first = 0
+    if record[0] == 0:          # output at t = 0: the initial state
+        out_cc[0], out_ss[0] = p_cc, p_ss
+        b_core[0] = np.diagonal(src_cc, axis1=1, axis2=2)
+        b_latlon[0] = src_cc[:, 1, 0]
+        b_own[0] = np.where(src_state == ns, src_cc[np.arange(S), own_core, own_core], src_ss)
+        first = 1
     steps = grid.size - 1
-    gather = np.append(np.arange(ns), ns)          # index ns -> zero column
-    for lo in range(0, steps, chunk):
+
+    def discretise(lo: int):
         hi = min(steps, lo + chunk)
         t0, h = grid[lo:hi], np.diff(grid[lo:hi + 1])
-        g1 = flight.sample(t0 + GAUSS2[0] * h, phase=None)
-        g2 = flight.sample(t0 + GAUSS2[1] * h, phase=None)
-        m1, m2 = model.evaluate(g1), model.evaluate(g2)
-        ops = structured_step(h, m1.core, m2.core, m1.coupling, m2.coupling, m1.decay,
-                              m2.decay, m1.noise[:, nc:], m2.noise[:, nc:], noise_states)
-        zero_col = np.zeros((hi - lo, nc, 1))
-        phi_b_ext = np.concatenate([ops.phi_b, zero_col], axis=2)
-        phi_d_ext = np.concatenate([ops.phi_d, np.ones((hi - lo, 1))], axis=1)
-        for i in range(hi - lo):
-            a, b, d = ops.phi_a[i], ops.phi_b[i], ops.phi_d[i]
-            # total
-            ab = a @ p_cs @ b.T
-            p_cc = a @ p_cc @ a.T + ab + ab.T + (b * p_ss) @ b.T + ops.q_cc[i].sum(axis=0)
-            p_cc = 0.5 * (p_cc + p_cc.T)
-            p_cs = (a @ p_cs + b * p_ss) * d + ops.q_cs[i]
-            p_ss = d * d * p_ss + ops.q_ss[i]
+        m1 = model.evaluate(flight.sample(t0 + GAUSS2[0] * h))
+        m2 = model.evaluate(flight.sample(t0 + GAUSS2[1] * h))
+        return hi, structured_step(h, m1.core, m2.core, m1.coupling, m2.coupling, m1.decay,
+                                   m2.decay, m1.noise[:, nc:], m2.noise[:, nc:], noise_states)
+
+    # discretisation (numpy, vectorised) of the next chunk runs in a worker thread
+    # while the recursion of this one runs here: numpy and the kernel release the GIL
+    pool = ThreadPoolExecutor(max_workers=2)
+    pending = [pool.submit(discretise, lo) for lo in range(0, steps, chunk)[:2]]
+    for lo in range(0, steps, chunk):
+        hi, ops = pending.pop(0).result()
+        ahead = lo + 2 * chunk
+        if ahead < steps:
+            pending.append(pool.submit(discretise, ahead))
+        # outputs recorded after local step i of this chunk
+        sel = np.nonzero((record >= lo + 1) & (record <= hi))[0]
+        sel = sel[sel >= first]
+        rec_cc, rec_ss = np.empty((sel.size, nc, nc)), np.empty((sel.size, ns))
+        rec_diag, rec_ll, rec_own = (np.empty((sel.size, S, nc)), np.empty((sel.size, S)),
+                                     np.empty((sel.size, S)))
+        kernel(ops.phi_a, ops.phi_b, ops.phi_d, ops.q_cc, ops.q_cs, ops.q_ss,
+               (p_cc, p_cs, p_ss), src if budget else None,
+               (record[sel] - lo - 1, rec_cc, rec_ss, rec_diag, rec_ll, rec_own))
+        if sel.size:
+            span = slice(sel[0], sel[-1] + 1)         # outputs are in time order
+            out_cc[span], out_ss[span] = rec_cc, rec_ss
             if budget:
-                bj = phi_b_ext[i][:, src_state].T                # (S, nc)
-                dj = phi_d_ext[i][src_state]                     # (S,)
-                acs = src_cs @ a.T                               # (S, nc): a p_cs
-                cross = acs[:, :, None] * bj[:, None, :]
-                src_cc = (a @ src_cc @ a.T + cross + np.swapaxes(cross, 1, 2)
-                          + src_ss[:, None, None] * bj[:, :, None] * bj[:, None, :])
-                src_cs = (acs + bj * src_ss[:, None]) * dj[:, None]
-                src_ss = dj * dj * src_ss
-                src_cc[noise_src] += ops.q_cc[i, noise_k]
-                src_cs[noise_src] += ops.q_cs[i][:, noise_j].T
-                src_ss[noise_src] += ops.q_ss[i, noise_j]
-                src_cc = 0.5 * (src_cc + np.swapaxes(src_cc, 1, 2))
-            step = lo + i + 1
-            while k_out < K and record[k_out] == step:
-                save(k_out)
-                k_out += 1
+                b_core[span], b_latlon[span], b_own[span] = rec_diag, rec_ll, rec_own
         if progress is not None:
             progress(hi, steps)
+    pool.shutdown()
+    out_var = np.concatenate([np.diagonal(out_cc, axis1=1, axis2=2), out_ss], axis=1)
+    if not budget:
+        b_core = b_latlon = b_own = None
     at = flight.sample(times)
     return CovarianceResult(times, model, at.lat, at.alt, out_cc, out_var, sources,
                             b_core, b_latlon, b_own, _time.perf_counter() - start_clock, steps)

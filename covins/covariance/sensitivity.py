@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from covins.covariance.outputs import circular_error_probable, horizontal_covariance, resolve
+from covins.covariance.outputs import circular_error_probable, resolve
 from covins.errors import InputError
 
 __all__ = ["source_variances", "elasticities", "what_if", "Requirement", "Allocation",
