@@ -200,7 +200,10 @@ def allocate(result, requirements, *, weights=None, costs=None, fixed=(),
     try:
         # Clarabel: an interior-point conic solver (exponential, power and SDP
         # cones), accurate where the first-order SCS is not
-        problem.solve(solver=cp.CLARABEL)
+        # tight tolerances: the log objective is flat near its optimum, and the
+        # default 1e-8 gap leaves the factors uncertain at the 1e-4 level
+        problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12,
+                      tol_feas=1e-12, max_iter=400)
     except cp.error.SolverError as exc:  # pragma: no cover - solver failure
         raise InputError(f"the allocation could not be solved: {exc}", key="requirement") from None
     if problem.status not in ("optimal", "optimal_inaccurate"):
