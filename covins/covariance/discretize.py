@@ -25,7 +25,6 @@ M. Hochbruck and A. Ostermann, Exponential integrators, Acta Numerica 19
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -98,37 +97,6 @@ def phi_functions(z, kmax: int) -> np.ndarray:
     out[..., kmax] = top
     for k in range(kmax - 1, -1, -1):
         out[..., k] = 1.0 / math.factorial(k) + z * out[..., k + 1]
-    return out
-
-
-@functools.cache
-def _qcs_coefficients(terms: int, order: int = 20) -> np.ndarray:
-    """c[i, p] with int_0^1 s^(i+1) phi_{i+1}(s d) e^(d s) ds = sum_p c[i, p] d^p."""
-    c = np.zeros((terms + 1, order))
-    for i in range(terms + 1):
-        for p in range(order):
-            c[i, p] = sum(1.0 / (math.factorial(m + i + 1) * math.factorial(p - m))
-                          for m in range(p + 1)) / (i + p + 2)
-    return c
-
-
-@functools.cache
-def _qcc_coefficients(low: int, order: int = 20) -> np.ndarray:
-    """c[i, k, p] with int_0^1 s^(i+k+2) phi_{i+1}(s d) phi_{k+1}(s d) ds = sum_p c[i, k, p] d^p."""
-    c = np.zeros((low + 1, low + 1, order))
-    for i in range(low + 1):
-        for k in range(low + 1):
-            for p in range(order):
-                c[i, k, p] = sum(1.0 / (math.factorial(m + i + 1) * math.factorial(p - m + k + 1))
-                                 for m in range(p + 1)) / (i + k + p + 3)
-    return c
-
-
-def _poly(coefficients: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """sum_p coefficients[..., p] z^p, broadcasting coefficients' leading axes after z's."""
-    out = np.zeros(z.shape + coefficients.shape[:-1])
-    for p in reversed(range(coefficients.shape[-1])):
-        out = out * z[(...,) + (None,) * (coefficients.ndim - 1)] + coefficients[..., p]
     return out
 
 
@@ -215,21 +183,19 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy) -> StepOperators:
     exp(Omega) then has the closed blocks phi_a = sum_i Omega_a^i / i! and, column
     by column, phi_b[:, j] = sum_i Omega_a^i omega_b[:, j] phi_{i+1}(delta_j)
     (the integral int_0^1 e^{Omega_a (1 - s)} omega_b e^{delta s} ds expanded).
-    With the noise density q held at its Gauss mean over the step, a unit
+    With the noise density q(s) linear through its Gauss-point values, a unit
     impulse into state j at the fraction 1 - s of the step reaches the end as
     (c_j(s), e^{delta_j s}), c_j(s) = s sum_i (s Omega_a)^i omega_b[:, j] phi_{i+1}(s delta_j),
     so that
 
-        q_ss = q h phi_1(2 delta),
-        q_cs = q h sum_i Omega_a^i omega_b[:, j] int_0^1 s^{i+1} phi_{i+1}(s delta) e^{delta s} ds,
-        q_cc = q h sum_{i,k} Omega_a^i w w' Omega_a'^k int_0^1 s^{i+k+2} phi_{i+1} phi_{k+1} ds,
+        q_ss = h int_0^1 q(s) e^{2 delta s} ds,
+        q_cs = h int_0^1 q(s) c_j(s) e^{delta s} ds,
+        q_cc = h int_0^1 q(s) c_j(s) c_j(s)' ds.
 
-    of which only the leading term i = k = 0 is kept: q_cc is O(q |b|^2 h^3)
-    per step, a share of order (h / T)^2 of the accumulated covariance (about
-    1e-9 for 1 s steps over hours), and the neglected terms are of relative
-    order |Omega_a| (a few per cent) of that. The scalar
-    integrals are power series in delta with exact rational coefficients
-    (20 terms: rounding for |delta| <= 0.5).
+    c_j(s) is a polynomial in s (times phi-functions of s delta, themselves
+    rapidly convergent series), so both integrals are computed by
+    Gauss-Legendre quadrature with terms + 2 nodes, exact for the truncated
+    series.
     The Taylor sums stop when the balanced norm of Omega_a makes the next
     term smaller than 1e-17.
     """
@@ -266,25 +232,32 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy) -> StepOperators:
                                           phis[..., 1:terms + 2])
     phi_d = np.exp(delta)
 
-    q = 0.5 * (q1 + q2)
     dn = delta[:, noisy]                                            # (N, k)
-    qh = (q * h[:, None])[:, noisy]
-    q_ss = np.zeros_like(q)
-    q_ss[:, noisy] = qh * phi_functions(2 * dn, 1)[..., 1]
+    # q linear in time through its Gauss-point values: at the node s (the
+    # fraction of the step still to go), t = h (1 - s)
+    nodes, weights = np.polynomial.legendre.leggauss(terms + 2)
+    nodes, weights = 0.5 * (nodes + 1), 0.5 * weights
+    g1, g2 = GAUSS2
+    frac = ((1 - nodes) - g1) / (g2 - g1)                           # (M,)
+    qa, qb = q1[:, noisy], q2[:, noisy]
+    q_nodes = (qa[..., None] + (qb - qa)[..., None] * frac) * h[:, None, None]  # (N, k, M)
+    wq = weights * q_nodes
+    # the decay rate is linear in time too: int_t^h d = delta s + eps (s - s^2),
+    # eps = d' h^2 / 2, so that a Markov state with q = -2 sigma^2 d stays
+    # exactly stationary (the integral of q e^(2 E) is sigma^2 (1 - e^(2 delta)))
+    eps = ((d2 - d1)[:, noisy] * h[:, None] / (2 * (g2 - g1)))[..., None]
+    decay_s = np.exp(nodes * dn[..., None] + eps * (nodes - nodes**2))   # (N, k, M)
+    q_ss = np.zeros_like(q1)
+    q_ss[:, noisy] = (wq * decay_s**2).sum(-1)
+    # the response c(s) to an impulse a fraction 1 - s before the step's end,
+    # c(s) = sum_i s^(i+1) phi_{i+1}(s delta) Omega_a^i omega_b; q_cs and q_cc are
+    # polynomial integrals in s, exact with terms + 2 Gauss-Legendre nodes
     pos = np.searchsorted(special, noisy)
+    w_noisy = w_all[..., pos]                                       # (N, T+1, nc, k)
+    phi_s = phi_functions(nodes[None, None, :] * dn[..., None], terms + 1)  # (N, k, M, T+2)
+    coef = nodes[None, None, :, None] ** np.arange(1, terms + 2) * phi_s[..., 1:]
+    c_s = np.einsum("niak,nkmi->nkam", w_noisy, coef, optimize=True)  # (N, k, nc, M)
     q_cs = np.zeros_like(phi_b)
-    moving = np.isin(noisy, decaying)
-    if (~moving).any():   # delta = 0: sum_i Omega_a^i / ((i+1)! (i+2)) applied to omega_b
-        c0 = _qcs_coefficients(terms)[:, 0]
-        psi = np.einsum("i,nijk->njk", c0, powers)
-        cols = noisy[~moving]
-        q_cs[:, :, cols] = (psi @ omega_b[:, :, cols]) * qh[:, None, ~moving]
-    if moving.any():
-        i_cs = _poly(_qcs_coefficients(terms), dn[:, moving])           # (N, m, terms + 1)
-        w_m = w_all[..., pos[moving]]                                   # (N, T, nc, m)
-        q_cs[:, :, noisy[moving]] = ((w_m * np.swapaxes(i_cs, 1, 2)[:, :, None, :]).sum(axis=1)
-                                     * qh[:, None, moving])
-    j00 = _poly(_qcc_coefficients(0)[0, 0], dn) * qh                 # (N, k)
-    w0 = np.moveaxis(omega_b[:, :, noisy], 2, 1)                     # (N, k, nc)
-    q_cc = j00[..., None, None] * w0[..., :, None] * w0[..., None, :]
+    q_cs[:, :, noisy] = np.swapaxes((c_s * (wq * decay_s)[:, :, None, :]).sum(-1), 1, 2)
+    q_cc = (c_s * wq[:, :, None, :]) @ np.swapaxes(c_s, -1, -2)
     return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, noisy)
