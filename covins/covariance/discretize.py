@@ -254,9 +254,15 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy) -> StepOperators:
     # polynomial integrals in s, exact with terms + 2 Gauss-Legendre nodes
     pos = np.searchsorted(special, noisy)
     w_noisy = w_all[..., pos]                                       # (N, T+1, nc, k)
-    phi_s = phi_functions(nodes[None, None, :] * dn[..., None], terms + 1)  # (N, k, M, T+2)
-    coef = nodes[None, None, :, None] ** np.arange(1, terms + 2) * phi_s[..., 1:]
-    c_s = np.einsum("niak,nkmi->nkam", w_noisy, coef, optimize=True)  # (N, k, nc, M)
+    # coef[n, k, i, m] = s_m^(i+1) phi_{i+1}(s_m delta_k): 1/(i+1)! where delta = 0
+    powers_s = nodes[None, :] ** np.arange(1, terms + 2)[:, None]   # (T+1, M)
+    coef = np.broadcast_to(powers_s * inv_fact[1:terms + 2, None],
+                           dn.shape + powers_s.shape).copy()      # (N, k, T+1, M)
+    moving = np.any(dn != 0, axis=0)
+    if moving.any():
+        phi_s = phi_functions(nodes[None, None, :] * dn[:, moving, None], terms + 1)
+        coef[:, moving] = powers_s * np.moveaxis(phi_s[..., 1:], -1, -2)
+    c_s = np.transpose(w_noisy, (0, 3, 2, 1)) @ coef                # (N, k, nc, M)
     q_cs = np.zeros_like(phi_b)
     q_cs[:, :, noisy] = np.swapaxes((c_s * (wq * decay_s)[:, :, None, :]).sum(-1), 1, 2)
     q_cc = (c_s * wq[:, :, None, :]) @ np.swapaxes(c_s, -1, -2)
