@@ -95,6 +95,89 @@ def _run_validation(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_mc(args: argparse.Namespace) -> int:
+    """Monte Carlo of a study, and its cross-check against the covariance."""
+    import csv
+    import os
+    import tempfile
+
+    import numpy as np
+
+    from covins.covariance.outputs import output_sigma, resolve
+    from covins.covariance.propagate import propagate
+    from covins.montecarlo.compare import cross_check, merge
+    from covins.montecarlo.runner import McSpec, _prepared, mc_outputs, parse_executor, run_batches
+    from covins.units import from_si
+
+    if args.runs < 2:
+        raise InputError(f"--runs must be at least 2 (got {args.runs})", key="runs")
+    parse_executor(args.executor)
+    spec = McSpec(args.study, tuple(args.set or ()), args.runs, args.seed, args.step,
+                  args.output_step, args.batch_size)
+    study, times = _prepared(spec.study, spec.overrides, spec.step, spec.output_step)
+    names = mc_outputs(study)
+    kinds = [resolve(n, study.model).kind for n in names]
+    units = [resolve(n, study.model).unit for n in names]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def progress(done, total, elapsed):
+        left = elapsed / max(done, 1) * (total - done)
+        print(f"mc {study.name}: {done}/{total} runs, {elapsed:6.1f} s, about {left:6.1f} s left",
+              file=sys.stderr, flush=True)
+
+    batches = run_batches(spec, out, args.executor, args.resume, progress)
+    moments = merge(batches)
+    cov = propagate(study.model, study.flight, times, max_step=study.max_step,
+                    max_angle=study.max_angle, budget=False)
+    cov_sigma = np.stack([output_sigma(cov, n) for n in names], axis=-1)
+    check = cross_check(moments, names, kinds, cov_sigma)
+
+    def atomic_csv(path, header, rows):
+        fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{path}.")
+        with os.fdopen(fd, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(header)
+            writer.writerows(rows)
+        os.replace(tmp, out / path)
+
+    n = moments.count
+    rms = np.sqrt((moments.m2 + n * moments.mean**2) / n)
+    std = np.where(np.array(kinds) == "radial", rms, moments.std)
+    header = ["time_s"] + [f"{nm}_{w}" for nm in names for w in ("mean", "std")]
+    rows = [[f"{t:.3f}"] + [f"{from_si(v, u):.10g}" for o, u in enumerate(units)
+                            for v in (moments.mean[k, o], std[k, o])]
+            for k, t in enumerate(times)]
+    atomic_csv("mc_stats.csv", header, rows)
+    atomic_csv("compare.csv", ["output", "unit", "mc_std", "std_ci_lo", "std_ci_hi", "cov_sigma",
+                               "ratio", "ratio_ci_lo", "ratio_ci_hi", "mean", "pass"],
+               [[nm, u, f"{from_si(c['std'], u):.10g}", f"{from_si(c['std_ci'][0], u):.10g}",
+                 f"{from_si(c['std_ci'][1], u):.10g}", f"{from_si(c['cov_sigma'], u):.10g}",
+                 f"{c['ratio']:.6g}", f"{c['ratio_ci'][0]:.6g}", f"{c['ratio_ci'][1]:.6g}",
+                 f"{from_si(c['mean'], u):.10g}", c["pass"]]
+                for (nm, c), u in zip(check.items(), units)])
+    summary = {
+        "study": study.name, "runs": n, "seed": args.seed, "step_s": args.step,
+        "outputs": {nm: {"mean": from_si(c["mean"], u), "std": from_si(c["std"], u),
+                         "std_ci": [from_si(v, u) for v in c["std_ci"]]}
+                    for (nm, c), u in zip(check.items(), units)},
+        "compare": {nm: {"ratio": c["ratio"], "ratio_ci": c["ratio_ci"], "pass": c["pass"]}
+                    for nm, c in check.items()},
+        "units": dict(zip(names, units)),
+    }
+    fd, tmp = tempfile.mkstemp(dir=out, prefix=".summary.json.")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(json.dumps(summary, indent=2) + "\n")
+    os.replace(tmp, out / "summary.json")
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        passed = sum(c["pass"] for c in check.values())
+        print(f"{study.name}: {n} runs, {passed}/{len(check)} outputs consistent with the "
+              f"covariance -> {out}")
+    return 0
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     from covins.inputfiles import builtin_files, read_toml
     from covins.models import load_model
@@ -155,6 +238,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a study key, e.g. mission.alignment_heading=\"315 deg\"")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(run=_cmd_run)
+
+    p = sub.add_parser("mc", help="Monte Carlo of a study, cross-checked against the covariance")
+    p.add_argument("study", help="a built-in study name or a TOML file")
+    p.add_argument("--runs", type=int, required=True, help="number of runs")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--out", required=True, help="output folder (batches are checkpointed there)")
+    p.add_argument("--executor", default="local",
+                   help="local, local:N, dask-local:N or dask://HOST:PORT (default local)")
+    p.add_argument("--resume", action="store_true", help="keep the batches already in --out")
+    p.add_argument("--step", type=_positive_float, default=2.0, help="integration step, s")
+    p.add_argument("--output-step", type=_positive_float, default=60.0,
+                   help="statistics every this many seconds")
+    p.add_argument("--batch-size", type=int, default=25, help="runs per batch")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a study key")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(run=_cmd_mc)
 
     p = sub.add_parser("list", help="list the built-in missions, models and studies")
     p.add_argument("--json", action="store_true", help="print as JSON")
