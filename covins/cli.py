@@ -250,7 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step", type=_positive_float, default=2.0, help="integration step, s")
     p.add_argument("--output-step", type=_positive_float, default=60.0,
                    help="statistics every this many seconds")
-    p.add_argument("--batch-size", type=int, default=25, help="runs per batch")
+    p.add_argument("--batch-size", type=int, default=100, help="runs per batch")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a study key")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(run=_cmd_mc)
