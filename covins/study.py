@@ -22,7 +22,7 @@ A study file (TOML) or a built-in study (``c130a-total``)::
     model = "none"
 
     [propagation]
-    max_step = "10 s"
+    max_step = "5 s"
     max_angle = "0.05 rad"
 
 Every key can be overridden from the command line with ``--set KEY=VALUE``
@@ -210,7 +210,7 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
     budget_at = flight.duration if budget_at == "end" else _quantity(
         head, "budget_at", "time", source, where)
     prop = data.get("propagation", {})
-    max_step = _quantity(prop, "max_step", "time", source, "[propagation]", 10.0)
+    max_step = _quantity(prop, "max_step", "time", source, "[propagation]", 5.0)
     max_angle = _quantity(prop, "max_angle", "angle", source, "[propagation]", 0.05)
     if not (max_step > 0 and 0 < max_angle <= math.pi):
         raise InputError("max_step and max_angle must be positive", source=source,

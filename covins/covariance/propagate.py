@@ -137,7 +137,7 @@ def _initial_state(model: ErrorModel, flight, sources):
     return P0, p_cc, p_cs, p_ss
 
 
-def propagate(model: ErrorModel, flight, times, *, max_step: float = 10.0,
+def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
               max_angle: float = 0.05, budget: bool = True, chunk: int = 512,
               progress=None, compiled: bool = True) -> CovarianceResult:
     """Propagate the covariance of ``model`` along ``flight``, reporting at ``times``.
