@@ -25,7 +25,7 @@ from covins.covariance.propagate import propagate
 from covins.errors import InputError
 from covins.montecarlo.compare import cross_check, merge
 from covins.montecarlo.runner import McSpec, _prepared, mc_outputs, run_batches
-from covins.montecarlo.simulate import run_generator, simulate
+from covins.montecarlo.simulate import run_generator
 from covins.montecarlo.statistics import Moments
 
 LEVEL = 0.999
