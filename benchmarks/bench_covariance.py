@@ -17,10 +17,10 @@ compiles the numba kernel):
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
 import numpy as np
+from _timing import median_time
 from scipy.integrate import solve_ivp
 
 from covins.covariance.discretize import van_loan
@@ -28,14 +28,6 @@ from covins.covariance.propagate import propagate
 from covins.models import initial_covariance, load_model
 from covins.profile import fly, load_mission
 
-
-def median_time(func, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        func()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def dense_van_loan(model, flight, steps: int) -> float:

@@ -11,23 +11,14 @@ evaluation (one sample per call) extrapolated from 500 samples.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
+from _timing import median_time
 
 from covins.models import load_model
 from covins.profile import fly, load_mission
 from covins.profile.export import output_times
 
-
-def median_time(func, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        func()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:
