@@ -49,9 +49,9 @@ __all__ = ["Study", "load_study", "study_from_dict", "apply_overrides", "output_
 
 _KEYS = {
     "study": {"name", "description", "model", "mission", "outputs", "step", "at", "budget_at"},
-    "sources": {"scale", "off"},
+    "sources": {"scale", "off", "only"},
     "mission": {"alignment_heading"},
-    "vibration": {"model", "phases"},
+    "vibration": {"model", "phases", "phase_step", "phase_interval", "phase_seed"},
     "propagation": {"max_step", "max_angle"},
     "requirement": None,
     "allocation": {"objective", "fixed", "bounds", "weights", "costs"},
@@ -168,12 +168,16 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
     for name in sources.get("off", []):
         scale[name] = 0.0
     try:
+        if "only" in sources:
+            model = model.only(list(sources["only"]))
         model = model.scaled({k: float(v) for k, v in scale.items()})
     except InputError as exc:
         raise InputError(exc.detail, source=source, where="[sources]", key=exc.key) from None
     except (TypeError, ValueError):
         raise InputError("scale factors must be numbers", source=source, where="[sources]",
                          key="scale") from None
+    # after the sources: the vibration drift scales with the g^2 sensitivities
+    model = _vibration(model, data.get("vibration", {}), source)
 
     known = output_names(model)
     outputs = head.get("outputs", ["north_nm", "east_nm", "radial_nm", "cep_nm",
@@ -185,11 +189,6 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
             raise InputError(f"unknown output {name!r}; expected one of {', '.join(known[:15])}, "
                              "or state:<state name>", source=source, where=where,
                              key="outputs")
-    vibration = data.get("vibration", {}).get("model", "none")
-    if vibration != "none":
-        raise InputError(f"vibration model {vibration!r} is not available yet (only 'none')",
-                         source=source, where="[vibration]", key="model")
-
     step = _quantity(head, "step", "time", source, where, 1.0)
     if not step > 0:
         raise InputError("step must be positive", source=source, where=where, key="step")
@@ -222,6 +221,35 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
                  model=model, flight=flight, outputs=tuple(outputs), times=times,
                  budget_at=float(budget_at), max_step=max_step, max_angle=max_angle,
                  source=source, requirements=tuple(requirements), allocation=allocation)
+
+
+def _vibration(model, table: dict, source: str):
+    """Add the study's vibration environment to the model (covins.vibration)."""
+    name = table.get("model", "none")
+    if name == "none":
+        return model
+    from covins.vibration import load_environment, phase_difference_rate, with_vibration
+
+    where = "[vibration]"
+    try:
+        env = load_environment(name)
+    except InputError as exc:
+        raise InputError(f"cannot load vibration environment: {exc}", source=source,
+                         where=where, key="model") from None
+    phases = table.get("phases", "uniform")
+    rate = None
+    if phases == "diffusing":
+        step = _quantity(table, "phase_step", "angle", source, where, math.radians(1.0))
+        interval = _quantity(table, "phase_interval", "time", source, where, 0.02)
+        rate = phase_difference_rate(step, interval)
+    if phases == "fixed" and env.phase is None:
+        seed = table.get("phase_seed", 0)
+        rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
+        env = dataclasses.replace(env, phase=rng.uniform(0, 2 * math.pi, env.amplitude.shape))
+    try:
+        return with_vibration(model, env, phases, rate)
+    except InputError as exc:
+        raise InputError(exc.detail, source=source, where=where, key="phases") from None
 
 
 def _requirements(tables, model, flight, source) -> list[tuple[str, float, float]]:

@@ -63,6 +63,7 @@ def _g_sensitive(drive: Drive) -> np.ndarray:
 def _anisoelastic(drive: Drive) -> np.ndarray:
     f = drive.f_s
     products = np.stack([f[:, 1] * f[:, 2], f[:, 0] * f[:, 2], f[:, 0] * f[:, 1]], -1)
+    products = products + drive.f2_dc       # rectified vibration with fixed phases
     return products[:, None, :] * _E[None, :, :]
 
 
@@ -148,6 +149,9 @@ BLOCK_TYPES: dict[str, BlockType] = {t.name: t for t in (
     BlockType("gravity", "gravity", ("deflection_e", "deflection_n", "anomaly"), "m/s^2",
               "micro-g", "markov", _constant,
               "gravity-model error: deflections of the vertical and anomaly (Markov over distance)"),
+    BlockType("vibration", "gyro", ("x", "y", "z"), "rad/s", "deg/hr", "constant", _constant,
+              "rectified vibration drift D r of the anisoelastic gyro terms "
+              "(covins.vibration: random or diffusing phases)"),
     BlockType("baro", "baro", ("surface", "scale_factor"), "", "", "markov", None,
               "barometric altimeter: constant-pressure-surface error (Markov, m) and "
               "scale factor (random constant)"),

@@ -36,7 +36,7 @@ Baro-inertial loop (seed Eqs. 4-8; MODEL.md section 5), e = dh - dh_baro:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -125,6 +125,10 @@ class Drive:
         Sensor axes to ENU, C_s^n = C_b^n C_s^b.
     f_s, w_s : ndarray (N, 3)
         Specific force and angular rate w.r.t. inertial space in sensor axes.
+    f2_dc : ndarray (3,)
+        Constant parts added to the specific-force products (f_y f_z, f_x f_z,
+        f_x f_y) of the anisoelastic terms: the rectified vibration
+        sum_i A_ai A_bi cos(alpha_ai - alpha_bi) / 2 for fixed phases, m^2/s^4.
     """
 
     time: np.ndarray
@@ -136,15 +140,17 @@ class Drive:
     c_sn: np.ndarray
     f_s: np.ndarray
     w_s: np.ndarray
+    f2_dc: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @classmethod
-    def from_trajectory(cls, traj, c_sb: np.ndarray) -> Drive:
+    def from_trajectory(cls, traj, c_sb: np.ndarray, f2_dc=(0.0, 0.0, 0.0)) -> Drive:
         """Sensor-frame quantities from a :class:`~covins.profile.Trajectory`."""
         c_sn = traj.c_bn @ c_sb
         c_bs = c_sb.T
         return cls(time=traj.time, lat=traj.lat, alt=traj.alt,
                    ground_speed=traj.ground_speed, vel=traj.vel_enu, f_n=traj.f_n,
-                   c_sn=c_sn, f_s=traj.f_b @ c_bs.T, w_s=traj.omega_ib_b @ c_bs.T)
+                   c_sn=c_sn, f_s=traj.f_b @ c_bs.T, w_s=traj.omega_ib_b @ c_bs.T,
+                   f2_dc=np.asarray(f2_dc, dtype=float))
 
     def __len__(self) -> int:
         return self.time.shape[0]

@@ -115,6 +115,9 @@ class ErrorModel:
     baro : BaroLoop
     sensor_axes : str
         A key of :data:`SENSOR_AXES`.
+    vibration_dc : tuple of 3 floats
+        Rectified vibration added to the anisoelastic products (f_y f_z,
+        f_x f_z, f_x f_y), m^2/s^4 (fixed phases; see covins.vibration).
     alignment : Alignment
     groups_order : tuple of str
         Source groups in the order reports show them.
@@ -132,6 +135,7 @@ class ErrorModel:
     alignment: Alignment = Alignment()
     description: str = ""
     source: str = field(default="", compare=False)
+    vibration_dc: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         if self.sensor_axes not in SENSOR_AXES:
@@ -173,8 +177,8 @@ class ErrorModel:
         return {k: tuple(v) for k, v in out.items()}
 
     def drive(self, traj) -> Drive:
-        """The model's view of a trajectory (sensor axes)."""
-        return Drive.from_trajectory(traj, self.c_sb)
+        """The model's view of a trajectory (sensor axes, with any rectified vibration)."""
+        return Drive.from_trajectory(traj, self.c_sb, self.vibration_dc)
 
     def evaluate(self, traj_or_drive) -> ModelMatrices:
         """F and q at every sample of a trajectory (vectorised over time)."""

@@ -1,0 +1,116 @@
+"""Vibration in the covariance: the rectified anisoelastic drift, exactly.
+
+With tones v_a(t) = sum_i A_ai cos(w_i t + alpha_ai) per sensor axis, the
+g^2-sensitive (anisoelastic) gyro error D f_a f_b of the pair (a, b) gets
+(docs/vibration.md; VIBRATION.md):
+
+    f_a f_b = fbar_a fbar_b + (fbar_a v_b + v_a fbar_b) + v_a v_b,
+
+whose constant part over whole periods is r_ab = sum_i A_ai A_bi cos(alpha_ai - alpha_bi) / 2
+(equal harmonics only). The tones at i w0 and (i +/- j) w0 (hundreds of Hz)
+average out over each step; their contribution to the navigation errors is of
+relative order |F| / w0 ~ 1e-5 and is not carried here. What remains is the
+rectified drift D r_ab, for the X gyro D_x r_yz, Y: D_y r_xz, Z: D_z r_xy:
+
+- fixed phases: r_ab is a constant added to the products (statistics
+  conditional on the phases);
+- independent uniform phases: D r_ab is a product of independent zero-mean
+  variables, uncorrelated with D, with variance sigma_D^2 E[r_ab^2],
+  E[r_ab^2] = sum_i (A_ai A_bi)^2 / 8: exactly, for second-order statistics,
+  a random-constant state;
+- diffusing phases (each phase a Brownian motion, the difference with rate
+  s2 rad^2/s): E[cos D(t) cos D(u)] = exp(-s2 |t - u| / 2) / 2, so D r_ab is a
+  first-order Gauss-Markov state with the same variance and correlation time
+  2 / s2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from covins.errors import InputError
+from covins.models.blocks import BLOCK_TYPES, Block
+from covins.models.model import ErrorModel
+from covins.models.states import ErrorState
+from covins.vibration.environment import ToneEnvironment
+
+__all__ = ["PAIRS", "rectified_products", "mean_square_products", "phase_difference_rate",
+           "with_vibration"]
+
+#: The anisoelastic pair of each gyro (sensor axes): X: (y, z), Y: (x, z), Z: (x, y).
+PAIRS = ((1, 2), (0, 2), (0, 1))
+
+
+def rectified_products(env: ToneEnvironment, phase=None) -> np.ndarray:
+    """r_ab = sum_i A_ai A_bi cos(alpha_ai - alpha_bi) / 2 for the three pairs, m^2/s^4."""
+    phase = env.phase if phase is None else np.asarray(phase, dtype=float)
+    if phase is None:
+        raise InputError("fixed phases need phases (phase_x, phase_y, phase_z in the "
+                         "environment)", key="phases")
+    A = env.amplitude
+    return np.array([np.sum(A[a] * A[b] * np.cos(phase[a] - phase[b])) / 2 for a, b in PAIRS])
+
+
+def mean_square_products(env: ToneEnvironment) -> np.ndarray:
+    """E[r_ab^2] over independent uniform phases: sum_i (A_ai A_bi)^2 / 8, m^4/s^8."""
+    A = env.amplitude
+    return np.array([np.sum((A[a] * A[b]) ** 2) / 8 for a, b in PAIRS])
+
+
+def phase_difference_rate(step: float, interval: float) -> float:
+    """s2 for phases taking independent Gaussian steps of sigma ``step`` (rad)
+    every ``interval`` seconds: each phase diffuses at step^2 / interval, their
+    difference twice as fast."""
+    if not (step > 0 and interval > 0):
+        raise InputError("phase diffusion needs a positive step and interval", key="phases")
+    return 2 * step**2 / interval
+
+
+def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "uniform",
+                   diffusion_rate: float | None = None) -> ErrorModel:
+    """The model with the rectified vibration drift of ``env`` (see module docstring).
+
+    Parameters
+    ----------
+    phases : str
+        ``"fixed"``, ``"uniform"`` or ``"diffusing"``.
+    diffusion_rate : float
+        s2, rad^2/s, for ``"diffusing"``.
+    """
+    if env.axes != model.sensor_axes:
+        raise InputError(f"the environment's axes ({env.axes}) differ from the model's sensor "
+                         f"axes ({model.sensor_axes})", key="axes")
+    if "gyro_g2" not in [b.name for b in model.blocks]:
+        raise InputError("vibration enters through the anisoelastic gyro terms: the model "
+                         "has no gyro_g2 block", key="vibration")
+    g2 = {s.name: s for s in next(b for b in model.blocks if b.name == "gyro_g2").states}
+    if phases == "fixed":
+        return dataclasses.replace(model, vibration_dc=tuple(rectified_products(env)))
+    if phases not in ("uniform", "diffusing"):
+        raise InputError(f"vibration phases must be fixed, uniform or diffusing (got {phases!r})",
+                         key="phases")
+    rms = np.sqrt(mean_square_products(env))
+    kind, tau = "constant", 0.0
+    if phases == "diffusing":
+        if not (diffusion_rate and diffusion_rate > 0):
+            raise InputError("diffusing phases need a positive diffusion rate", key="phases")
+        kind, tau = "markov", 2.0 / diffusion_rate
+    states = tuple(
+        ErrorState(f"vibration.{axis}", "deg/hr", g2[f"gyro_g2.{axis}"].sigma0 * rms[k], kind,
+                   time_constant=tau)
+        for k, axis in enumerate("xyz"))
+    block = Block(BLOCK_TYPES["vibration"], "vibration", "vibration", states)
+    return dataclasses.replace(model, blocks=model.blocks + (block,))
+
+
+def drift_deg_per_hour(model: ErrorModel) -> dict[str, float]:
+    """Sigma of the rectified drift per gyro, deg/hr (uniform or diffusing phases)."""
+    out = {}
+    for b in model.blocks:
+        if b.name == "vibration":
+            for s in b.states:
+                out[s.name] = s.sigma0 * 180 / math.pi * 3600
+    return out

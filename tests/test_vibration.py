@@ -1,0 +1,140 @@
+"""Vibration as rectified anisoelastic drift (first part of the vibration issue).
+
+References: the time average of products of sinusoids (computed here by
+uniform sampling over a common period, exact for trigonometric polynomials);
+the single-channel Schuler response to a constant gyro drift,
+-R eps (t - sin(w t) / w) (REFERENCES.md; Titterton and Weston ch. 12);
+E[cos^2] = 1/2 over a uniform phase.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import textwrap
+
+import numpy as np
+import pytest
+
+from covins.cli import main
+from covins.covariance.propagate import propagate
+from covins.errors import InputError
+from covins.models import load_model
+from covins.models.core import SphericalEarth
+from covins.profile import Mission, Segment, Start, fly
+from covins.vibration import (ToneEnvironment, load_environment, mean_square_products,
+                              phase_difference_rate, rectified_products, with_vibration)
+
+
+def test_c130a_environment_has_the_seed_amplitudes():
+    env = load_environment("c130a")
+    assert np.allclose(env.frequency, 51.0 * np.arange(1, 10))
+    assert env.amplitude[2, 0] == pytest.approx(1.8238 * 0.3048, rel=1e-12)
+    assert env.amplitude[1, 4] == pytest.approx(0.011 * 0.3048, rel=1e-12)
+
+
+def test_rectified_products_are_the_time_average_of_the_vibration_products():
+    env = load_environment("c130a")
+    rng = np.random.default_rng(3)
+    phase = rng.uniform(0, 2 * np.pi, env.amplitude.shape)
+    t = np.arange(4096) / 4096 / 51.0            # one period of the 51 Hz fundamental
+    v = np.einsum("am,tam->ta", env.amplitude,
+                  np.cos(env.omega[None, None, :] * t[:, None, None] + phase[None]))
+    average = np.array([np.mean(v[:, 1] * v[:, 2]), np.mean(v[:, 0] * v[:, 2]),
+                        np.mean(v[:, 0] * v[:, 1])])
+    assert np.allclose(rectified_products(env, phase), average, rtol=1e-12, atol=1e-15)
+
+
+def test_mean_square_over_uniform_phases():
+    """E[r^2] = sum_i (A_ai A_bi)^2 / 8; here by quadrature over the phase difference."""
+    env = ToneEnvironment("one", np.array([51.0]), np.array([[0.3], [0.0], [1.2]]))
+    d = np.linspace(0, 2 * np.pi, 1000, endpoint=False)
+    r_xz = 0.3 * 1.2 * np.cos(d) / 2
+    assert mean_square_products(env)[1] == pytest.approx(np.mean(r_xz**2), rel=1e-12)
+
+
+def _one_tone_model(phases: str, rate=None):
+    """sign3, only the Y gyro's g^2 term, non-rotating Earth, no alignment."""
+    from covins.models import Alignment
+
+    model = load_model("sign3").only(["gyro_g2.y"])
+    model = dataclasses.replace(model, earth=SphericalEarth(model.earth.radius,
+                                                            model.earth.gravity, 0.0),
+                                alignment=Alignment("none"))
+    env = ToneEnvironment("xz", np.array([51.0]), np.array([[0.3], [0.0], [1.2]]),
+                          phase=np.array([[0.4], [0.0], [1.5]]))
+    return with_vibration(model, env, phases, rate), env
+
+
+def _rest(duration=3000.0):
+    return fly(Mission("rest", Start(math.radians(35), 0.0, 0.0, 0.0, 0.0),
+                       (Segment(duration, "straight"),)))
+
+
+def test_fixed_phases_give_a_constant_drift_and_the_schuler_growth():
+    """One tone on x and z: the Y gyro (nose, north) sees the constant drift
+    D_y A B cos(dphi) / 2; the east position error is R eps (t - sin(w t)/w)."""
+    model, env = _one_tone_model("fixed")
+    flight = _rest()
+    times = np.arange(0.0, 3000.0 + 1, 50.0)
+    result = propagate(model, flight, times)
+    r_xz = 0.3 * 1.2 * math.cos(0.4 - 1.5) / 2
+    sigma_d = model.layout.state("gyro_g2.y").sigma0
+    f_up = flight.sample(np.array([0.0])).f_n[0, 2]         # WGS-84 normal gravity
+    R = model.earth.radius
+    w = math.sqrt(f_up / R)
+    expected = sigma_d * r_xz * R * (times - np.sin(w * times) / w)
+    east = np.sqrt(result.state_var[:, 0]) * R * math.cos(math.radians(35))
+    assert np.allclose(east, expected, rtol=1e-7, atol=1e-9 * expected.max())
+
+
+def test_uniform_phases_give_the_phase_averaged_variance():
+    fixed, env = _one_tone_model("fixed")
+    uniform, _ = _one_tone_model("uniform")
+    flight = _rest(1500.0)
+    times = np.arange(100.0, 1501.0, 100.0)
+    a = propagate(fixed, flight, times).state_var[:, 0]
+    b = propagate(uniform, flight, times).state_var[:, 0]
+    r_xz = 0.3 * 1.2 * math.cos(0.4 - 1.5) / 2
+    assert np.allclose(b / a, (0.3 * 1.2) ** 2 / 8 / r_xz**2, rtol=1e-9)
+
+
+def test_diffusing_phases_make_a_markov_drift():
+    rate = phase_difference_rate(math.radians(1.0), 0.02)
+    model, env = _one_tone_model("diffusing", rate)
+    state = model.layout.state("vibration.y")
+    assert state.kind == "markov"
+    assert state.time_constant == pytest.approx(2 / rate)
+    assert state.sigma0 == pytest.approx(model.layout.state("gyro_g2.y").sigma0
+                                         * math.sqrt((0.3 * 1.2) ** 2 / 8))
+
+
+def test_vibration_is_a_source_group_in_budgets(tmp_path, capsys):
+    out = tmp_path / "v"
+    assert main(["run", "vibration-15min", "--out", str(out), "--json"]) == 0
+    import json
+    summary = json.loads(capsys.readouterr().out)
+    assert "vibration" in summary["group_budget"]
+    # at rest the static g^2 products vanish: vibration is all there is
+    assert summary["group_budget"]["vibration"]["radial_ft"] == pytest.approx(
+        summary["outputs"]["radial_ft"], rel=1e-9)
+
+
+@pytest.mark.parametrize("phases", ["fixed", "uniform", "diffusing"])
+def test_vibration_studies_run_for_each_phase_model(tmp_path, phases):
+    assert main(["run", "vibration-15min", "--out", str(tmp_path / phases),
+                 "--set", f'vibration.phases="{phases}"']) == 0
+
+
+@pytest.mark.parametrize("text, message", [
+    ('frequency = ["102 Hz", "51 Hz"]\nx = ["1 g", "1 g"]\ny = ["1 g", "1 g"]\nz = ["1 g", "1 g"]',
+     "positive and increasing"),
+    ('frequency = ["51 Hz"]\nx = ["-1 g"]\ny = ["1 g"]\nz = ["1 g"]', "finite and >= 0"),
+    ('frequency = ["51 kt"]\nx = ["1 g"]\ny = ["1 g"]\nz = ["1 g"]', "expected a frequency"),
+])
+def test_bad_environments_are_clear_errors(tmp_path, text, message):
+    path = tmp_path / "env.toml"
+    path.write_text("[environment]\nname = \"bad\"\n[tones]\n" + textwrap.dedent(text) + "\n")
+    with pytest.raises(InputError) as info:
+        load_environment(path)
+    assert str(path) in str(info.value) and message in str(info.value)
