@@ -113,9 +113,9 @@ def _cmd_mc(args: argparse.Namespace) -> int:
         raise InputError(f"--runs must be at least 2 (got {args.runs})", key="runs")
     parse_executor(args.executor)
     spec = McSpec(args.study, tuple(args.set or ()), args.runs, args.seed, args.step,
-                  args.output_step, args.batch_size)
+                  args.output_step, args.batch_size, args.truth)
     study, times = _prepared(spec.study, spec.overrides, spec.step, spec.output_step)
-    names = mc_outputs(study)
+    names = mc_outputs(study, args.truth)
     kinds = [resolve(n, study.model).kind for n in names]
     units = [resolve(n, study.model).unit for n in names]
     out = Path(args.out)
@@ -251,6 +251,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output-step", type=_positive_float, default=60.0,
                    help="statistics every this many seconds")
     p.add_argument("--batch-size", type=int, default=100, help="runs per batch")
+    p.add_argument("--truth", choices=("linear", "nonlinear"), default="linear",
+                   help="linear error equations (default), or simulated IMU data through "
+                        "the nonlinear navigation equations")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a study key")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(run=_cmd_mc)

@@ -42,6 +42,7 @@ class McSpec:
     step: float
     output_step: float
     batch_size: int
+    truth: str = "linear"     # or "nonlinear": simulated IMU data and the navigation equations
 
     @property
     def batches(self) -> int:
@@ -75,14 +76,14 @@ def _prepared(study_name: str, overrides: tuple[str, ...], step: float, output_s
     return study, times
 
 
-def output_values(study, samples: np.ndarray, times_traj) -> np.ndarray:
+def output_values(study, samples: np.ndarray, times_traj, truth: str = "linear") -> np.ndarray:
     """Per-run output values (R, K, outputs) from state samples (R, K, n)."""
     from covins.covariance.outputs import resolve
 
     model = study.model
     r = model.earth.radius + times_traj.alt
     cols = []
-    for name in mc_outputs(study):
+    for name in mc_outputs(study, truth):
         out = resolve(name, model)
         if out.kind == "state":
             k = model.layout.index(out.state)
@@ -95,11 +96,19 @@ def output_values(study, samples: np.ndarray, times_traj) -> np.ndarray:
     return np.stack(cols, axis=-1)
 
 
-def mc_outputs(study) -> list[str]:
-    """The study's outputs a Monte Carlo estimates (sigma-type and radial)."""
+def mc_outputs(study, truth: str = "linear") -> list[str]:
+    """The study's outputs a Monte Carlo estimates (sigma-type and radial; with the
+    nonlinear truth, those of the navigation states only)."""
     from covins.covariance.outputs import resolve
 
-    return [n for n in study.outputs if resolve(n, study.model).kind in ("state", "radial")]
+    nc = study.model.n_core
+    out = []
+    for n in study.outputs:
+        o = resolve(n, study.model)
+        if o.kind == "radial" or (o.kind == "state" and (
+                truth == "linear" or study.model.layout.index(o.state) < nc)):
+            out.append(n)
+    return out
 
 
 def run_batch(spec: McSpec, b: int) -> BatchSummary:
@@ -107,8 +116,17 @@ def run_batch(spec: McSpec, b: int) -> BatchSummary:
     from covins.montecarlo.simulate import simulate
 
     study, times = _prepared(spec.study, spec.overrides, spec.step, spec.output_step)
-    samples = simulate(study.model, study.flight, times, spec.step, spec.batch_runs(b), spec.seed)
-    values = output_values(study, samples, study.flight.sample(times))
+    if spec.truth == "nonlinear":
+        from covins.montecarlo.truth import nonlinear_errors
+
+        core = nonlinear_errors(study.model, study.flight, times, spec.step,
+                                spec.batch_runs(b), spec.seed)
+        samples = np.zeros(core.shape[:2] + (study.model.layout.size,))
+        samples[..., :core.shape[2]] = core
+    else:
+        samples = simulate(study.model, study.flight, times, spec.step, spec.batch_runs(b),
+                           spec.seed)
+    values = output_values(study, samples, study.flight.sample(times), spec.truth)
     return BatchSummary(b, Moments.of(values), values[:, -1, :])
 
 
@@ -122,7 +140,8 @@ def _save(folder: Path, summary: BatchSummary, spec: McSpec) -> None:
     tmp = path.with_suffix(".tmp.npz")
     m = summary.moments
     np.savez(tmp, count=m.count, mean=m.mean, m2=m.m2, m4=m.m4_sum, final=summary.final,
-             seed=spec.seed, runs=spec.runs, batch_size=spec.batch_size, step=spec.step)
+             seed=spec.seed, runs=spec.runs, batch_size=spec.batch_size, step=spec.step,
+             truth=spec.truth)
     os.replace(tmp, path)
 
 
@@ -135,11 +154,12 @@ def load_batches(folder: Path, spec: McSpec) -> dict[int, BatchSummary]:
             continue
         try:
             with np.load(path) as data:
-                if (int(data["seed"]) != spec.seed or int(data["runs"]) != spec.runs
+                if (str(data["truth"]) != spec.truth or int(data["seed"]) != spec.seed
+                        or int(data["runs"]) != spec.runs
                         or int(data["batch_size"]) != spec.batch_size
                         or float(data["step"]) != spec.step):
-                    raise InputError("checkpoint from a different run (seed, runs, batch size "
-                                     "or step differ); use another --out or drop --resume",
+                    raise InputError("checkpoint from a different run (truth, seed, runs, batch "
+                                     "size or step differ); use another --out or drop --resume",
                                      source=str(path))
                 found[b] = BatchSummary(b, Moments(int(data["count"]), data["mean"], data["m2"],
                                                    data["m4"]), data["final"])

@@ -231,3 +231,42 @@ def test_mc_command_writes_stats_compare_and_summary(departure, tmp_path, capsys
     assert set(summary["outputs"]["alt_ft"]) == {"mean", "std", "std_ci"}
     assert (out / "mc_stats.csv").read_text().startswith("time_s,north_nm_mean")
     assert "ratio" in (out / "compare.csv").read_text().splitlines()[0]
+
+
+def test_nonlinear_truth_agrees_with_the_covariance(departure, tmp_path):
+    """Simulated IMU errors through the nonlinear navigation equations (on the
+    ellipsoid): the linear model's covariance lies inside the intervals."""
+    spec = McSpec(departure, (), 200, 4, 1.0, 60.0, 100, "nonlinear")
+    study, times = _prepared(spec.study, spec.overrides, spec.step, spec.output_step)
+    batches = run_batches(spec, tmp_path / "nl", "local:2")
+    names = mc_outputs(study, "nonlinear")
+    cov = propagate(study.model, study.flight, times, budget=False)
+    sig = np.stack([output_sigma(cov, n) for n in names], -1)
+    kinds = [resolve(n, study.model).kind for n in names]
+    check = cross_check(merge(batches), names, kinds, sig, level=LEVEL)
+    failed = {k: (v["ratio"], v["ratio_ci"]) for k, v in check.items() if not v["pass"]}
+    assert not failed, failed
+
+
+def test_nonlinear_truth_follows_the_linear_simulation_run_by_run(departure):
+    """Constant error sources only (no noise): the same draws through the
+    nonlinear equations and through the linear model agree run by run to a
+    few per cent of the spread in the horizontal channels and the tilts (the
+    residual: the sphere of the linear model against the ellipsoid, second
+    order terms); the vertical channel's tiny errors are left out."""
+    import dataclasses
+
+    from covins.montecarlo.simulate import simulate
+    from covins.montecarlo.truth import nonlinear_errors
+    from covins.models import Alignment
+
+    study, times = _prepared(departure, (), 1.0, 60.0)
+    model = study.model.only(["initial velocity", "gyro g-sensitivity", "gyro misalignment",
+                              "accelerometer scale factor", "accelerometer misalignment"])
+    model = dataclasses.replace(model, alignment=Alignment("ground", "mission"))
+    e = nonlinear_errors(model, study.flight, times, 1.0, range(12), 9)
+    x = simulate(model, study.flight, times, 1.0, range(12), 9)[:, :, :9]
+    rms = np.sqrt((x**2).mean(axis=(0, 1)))
+    horizontal = [0, 1, 3, 4, 6, 7, 8]
+    worst = (np.abs(e - x).max(axis=(0, 1)) / rms)[horizontal]
+    assert np.all(worst < 0.05), worst
