@@ -62,6 +62,31 @@ def initial_states(model: ErrorModel, traj0, generators) -> np.ndarray:
     return np.einsum("rij,rj->ri", T, x)
 
 
+def noise_model(model: ErrorModel):
+    """The noise-driven states of a model: (indices into all states, random-walk
+    mask, Markov mask, sigma0, spectral density), for :func:`increment_sigma`."""
+    states = model.layout.states
+    rw = np.array([s.kind == "random_walk" and s.noise > 0 for s in states])
+    markov = np.array([s.kind == "markov" and s.sigma0 > 0 for s in states])
+    return (np.nonzero(rw | markov)[0], rw, markov, np.array([s.sigma0 for s in states]),
+            np.array([s.noise for s in states]))
+
+
+def increment_sigma(noise, lam: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """Sigma of the noise increment over dt of every noise-driven state, (..., k).
+
+    Random walks: sqrt(q dt). First-order Markov states with decay rate lam:
+    sigma0 sqrt(1 - exp(-2 lam dt)) (Gelb, table 3.8-1), which keeps them
+    exactly stationary. ``lam`` has the Markov states' rates, in state order.
+    """
+    noisy, rw, markov, sig, q = noise
+    dt = np.asarray(dt, dtype=float)[..., None]
+    var = np.zeros(dt.shape[:-1] + (sig.size,))
+    var[..., rw] = q[rw] * dt
+    var[..., markov] = sig[markov] ** 2 * -np.expm1(-2 * lam * dt)
+    return np.sqrt(var[..., noisy])
+
+
 def _rates(x, A, B, d, nc):
     """x' for a batch: core A x_c + B x_s, others d * x_s."""
     out = np.empty_like(x)
@@ -112,12 +137,8 @@ def simulate(model: ErrorModel, flight, times, step: float, runs, seed: int,
     while k_out < K and where[k_out] == 0:
         out[:, k_out] = x
         k_out += 1
-    states = model.layout.states
-    rw = np.array([s.kind == "random_walk" and s.noise > 0 for s in states])
-    markov = np.array([s.kind == "markov" and s.sigma0 > 0 for s in states])
-    noisy = np.nonzero(rw | markov)[0]
-    sig = np.array([s.sigma0 for s in states])
-    noise = np.array([s.noise for s in states])
+    noise = noise_model(model)
+    noisy, markov = noise[0], noise[2]
     for lo in range(0, nsteps, chunk):
         hi = min(nsteps, lo + chunk)
         t0, h = grid[lo:hi], np.diff(grid[lo:hi + 1])
@@ -126,13 +147,8 @@ def simulate(model: ErrorModel, flight, times, step: float, runs, seed: int,
         A = m.core.reshape(hi - lo, 5, nc, nc)
         B = m.coupling.reshape(hi - lo, 5, nc, n - nc)
         D = m.decay.reshape(hi - lo, 5, n - nc)
-        # increment sigmas at each step's midpoint: q h (random walk), and
-        # sigma^2 (1 - exp(-2 lambda h)) with lambda the decay rate (Markov)
-        var = np.zeros((hi - lo, n))
-        var[:, rw] = noise[rw] * h[:, None]
-        lam = -D[:, 2][:, markov[nc:]]
-        var[:, markov] = sig[markov] ** 2 * -np.expm1(-2 * lam * h[:, None])
-        sd = np.sqrt(var[:, noisy])
+        # increment sigmas at each step's midpoint (decay rates at the midpoint)
+        sd = increment_sigma(noise, -D[:, 2][:, markov[nc:]], h)
         # each run's stream is consumed in order, so chunks do not change the draws
         z = np.stack([rng.standard_normal((hi - lo, noisy.size)) for rng in gens])
         for i in range(hi - lo):

@@ -31,7 +31,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from covins.models.model import ErrorModel
-from covins.montecarlo.simulate import initial_states, run_generator
+from covins.montecarlo.simulate import increment_sigma, initial_states, noise_model, run_generator
 from covins.navigation import NavState, navigation_rates, nearest_rotation
 
 __all__ = ["nonlinear_errors"]
@@ -180,16 +180,13 @@ def _sensor_values(model: ErrorModel, x0, decay, dt, gens):
     before it, the end the value after), as in the linear simulator.
     """
     nc = model.n_core
-    states = model.layout.states[nc:]
+    noise = noise_model(model)
+    noisy = noise[0] - nc                                    # into the non-core states
+    markov = noise[2][nc:]
     J = dt.size
     R = x0.shape[0]
-    rw = np.array([s.kind == "random_walk" and s.noise > 0 for s in states])
-    mk = np.array([s.kind == "markov" and s.sigma0 > 0 for s in states])
-    noisy = np.nonzero(rw | mk)[0]
-    sig = np.array([s.sigma0 for s in states])
-    q = np.array([s.noise for s in states])
     z = np.stack([rng.standard_normal((J, noisy.size)) for rng in gens], axis=1)   # (J, R, k)
-    out = np.empty((J, 3, R, len(states)))
+    out = np.empty((J, 3, R, model.layout.size - nc))
     x = x0[:, nc:].copy()
     for j in range(J):
         lam = decay[j, 1]
@@ -197,10 +194,7 @@ def _sensor_values(model: ErrorModel, x0, decay, dt, gens):
         out[j, 0] = x
         x = x * half
         out[j, 1] = x
-        sd = np.zeros(len(states))
-        sd[rw] = np.sqrt(q[rw] * dt[j])
-        sd[mk] = sig[mk] * np.sqrt(-np.expm1(-2 * lam[mk] * dt[j]))
-        x[:, noisy] += z[j] * sd[noisy]
+        x[:, noisy] += z[j] * increment_sigma(noise, lam[markov], dt[j])
         x = x * half
         out[j, 2] = x
     return out
