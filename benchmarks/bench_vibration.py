@@ -1,0 +1,35 @@
+"""Benchmark: the exact covariance of the vibration studies.
+
+Prints the median time of `vibration-15min` (at rest, 15 min, 1 s output)
+and `c130a-vibration` (the whole flight, 1 s output) for each phase model,
+and, as the baseline, the seed's cost: 1.5 CPU s per mission second per run
+for its sinusoidal series on a CDC Cyber 74 (20 runs).
+
+    python benchmarks/bench_vibration.py [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from _timing import median_time
+
+from covins.study import load_study, run_study
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    run_study(load_study("vibration-15min"))                    # warm-up (numba)
+    for name, seconds in (("vibration-15min", 900.0), ("c130a-vibration", 28950.5)):
+        for phases in ("fixed", "uniform", "diffusing"):
+            study = load_study(name, [f'vibration.phases="{phases}"'])
+            t = median_time(lambda: run_study(study), args.repeats)
+            seed = 1.5 * seconds * 20
+            print(f"{name:16s} {phases:9s} {t:7.3f} s   (seed, 20 runs: {seed:9,.0f} CPU s;"
+                  f" ratio {seed / t:,.0f}x)")
+
+
+if __name__ == "__main__":
+    main()
