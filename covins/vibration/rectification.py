@@ -8,9 +8,12 @@ g^2-sensitive (anisoelastic) gyro error D f_a f_b of the pair (a, b) gets
 
 whose constant part over whole periods is r_ab = sum_i A_ai A_bi cos(alpha_ai - alpha_bi) / 2
 (equal harmonics only). The tones at i w0 and (i +/- j) w0 (hundreds of Hz)
-average out over each step; their contribution to the navigation errors is of
-relative order |F| / w0 ~ 1e-5 and is not carried here. What remains is the
-rectified drift D r_ab, for the X gyro D_x r_yz, Y: D_y r_xz, Z: D_z r_xy:
+are not carried yet: against an exact closed form at rest with fixed C-130A
+phases (tests/test_vibration_exact.py) they change the east position sigma
+by 2e-2 after one minute and 1e-3 after 15 minutes, the tilts by less than
+2e-3; with independent random phases they are uncorrelated with the rectified
+part and add only in variance. What is carried is the rectified drift D r_ab,
+for the X gyro D_x r_yz, Y: D_y r_xz, Z: D_z r_xy:
 
 - fixed phases: r_ab is a constant added to the products (statistics
   conditional on the phases);
