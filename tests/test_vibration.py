@@ -73,8 +73,11 @@ def _rest(duration=3000.0):
 
 def test_fixed_phases_give_a_constant_drift_and_the_schuler_growth():
     """One tone on x and z: the Y gyro (nose, north) sees the constant drift
-    D_y A B cos(dphi) / 2; the east position error is R eps (t - sin(w t)/w)."""
+    D_y A B cos(dphi) / 2; the east position error is R eps (t - sin(w t)/w).
+    (The rectified part alone: the oscillatory terms are switched off here and
+    tested against their own closed form in test_vibration_exact.py.)"""
     model, env = _one_tone_model("fixed")
+    model = dataclasses.replace(model, vibration_tones=None)
     flight = _rest()
     times = np.arange(0.0, 3000.0 + 1, 50.0)
     result = propagate(model, flight, times)
@@ -89,7 +92,9 @@ def test_fixed_phases_give_a_constant_drift_and_the_schuler_growth():
 
 
 def test_uniform_phases_give_the_phase_averaged_variance():
+    """Rectified parts: uniform / fixed variance = E[r^2] / r^2 exactly."""
     fixed, env = _one_tone_model("fixed")
+    fixed = dataclasses.replace(fixed, vibration_tones=None)
     uniform, _ = _one_tone_model("uniform")
     flight = _rest(1500.0)
     times = np.arange(100.0, 1501.0, 100.0)

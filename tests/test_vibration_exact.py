@@ -11,11 +11,9 @@ FFT over one period). The core response to D_i = 1 is then, exactly,
 (with phi_1(A t) t b p_i0 for k = 0), b = -C_s^n e_i, A the core block. The
 covariance is sum_i sigma_Di^2 x_i x_i'.
 
-covins carries the rectified part (k = 0) exactly; the oscillatory terms
-(static g x vibration at k w0, vibration x vibration at (k +/- l) w0) are
-not yet carried. This test measures them: the bound below is the size of what
-is left out, and the exact agreement the vibration issue asks for (1e-6) is
-marked as not met yet.
+covins carries the rectified part (k = 0) as a constant and the oscillatory
+terms (static g x vibration at k w0, vibration x vibration at (k +/- l) w0)
+by their exact integrals over each step (covins.vibration.oscillatory).
 """
 
 from __future__ import annotations
@@ -89,39 +87,33 @@ def exact_core_variance(env, model, flight, times) -> np.ndarray:
     return var
 
 
-def compare(duration: float):
+def compare(duration: float, oscillatory: bool = True):
     env, model, flight = setup(duration)
     times = np.linspace(duration / 12, duration, 12)
     exact = exact_core_variance(env, model, flight, times)
+    if not oscillatory:
+        model = dataclasses.replace(model, vibration_tones=None)
     ours = propagate(model, flight, times, max_step=1.0).state_var[:, :9]
     return np.abs(np.sqrt(ours) - np.sqrt(exact)) / np.sqrt(exact)
 
 
-@pytest.fixture(scope="module")
-def one_minute():
-    return compare(60.0)
+@pytest.mark.parametrize("duration", [60.0, 900.0])
+def test_fixed_phase_covariance_matches_the_exact_closed_form(duration):
+    """Every navigation sigma within 1e-10 of the closed form (measured about 1e-13)."""
+    rel = compare(duration)
+    assert rel.max() < 1e-10, rel.max(axis=0)
 
 
-@pytest.fixture(scope="module")
-def fifteen_minutes():
-    return compare(900.0)
-
-
-def test_the_left_out_oscillatory_terms_are_small(one_minute, fifteen_minutes):
-    """What the rectified-only covariance leaves out, measured against the exact
-    closed form (fixed C-130A phases, at rest): after one minute below 2e-2 of
-    the east position sigma and 2e-4 of the tilts; after 15 minutes below 2e-3
-    and 2e-3. Part of it is the start-up transient: an oscillatory drift
-    switched on at t = 0 leaves a constant tilt offset of order D c / w0, which
-    then evolves through the Schuler and earth-rate modes."""
+def test_the_oscillatory_terms_are_small():
+    """What the oscillatory terms add, the seed dropped them: against the exact
+    result, the rectified constant alone is off by below 2e-2 in the east
+    position sigma after one minute and 2e-3 after 15 minutes, and by less
+    than 2e-3 in the tilts. Part of it is the start-up transient: an
+    oscillatory drift switched on at t = 0 leaves a tilt offset of order
+    D c / w0 that evolves through the Schuler and earth-rate modes."""
+    one_minute, fifteen = compare(60.0, False), compare(900.0, False)
     east, east_tilt, north_tilt = 0, 6, 7
-    assert one_minute[-1, east] < 2e-2
+    assert 1e-4 < one_minute[-1, east] < 2e-2
     assert one_minute[:, [east_tilt, north_tilt]].max() < 2e-4
-    assert fifteen_minutes[-1, east] < 2e-3
-    assert fifteen_minutes[:, [east_tilt, north_tilt]].max() < 2e-3
-
-
-@pytest.mark.xfail(strict=True, reason="the oscillatory static-g x vibration and "
-                   "vibration x vibration terms are not carried yet (vibration issue, part 2)")
-def test_fixed_phase_covariance_matches_the_exact_closed_form_to_1e_6(one_minute):
-    assert one_minute[:, [0, 6, 7]].max() < 1e-6
+    assert fifteen[-1, east] < 2e-3
+    assert fifteen[:, [east_tilt, north_tilt]].max() < 2e-3

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import time as _time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -211,8 +211,16 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         t0, h = grid[lo:hi], np.diff(grid[lo:hi + 1])
         m1 = model.evaluate(flight.sample(t0 + GAUSS2[0] * h))
         m2 = model.evaluate(flight.sample(t0 + GAUSS2[1] * h))
-        return hi, structured_step(h, m1.core, m2.core, m1.coupling, m2.coupling, m1.decay,
-                                   m2.decay, m1.noise[:, nc:], m2.noise[:, nc:], noise_states)
+        ops = structured_step(h, m1.core, m2.core, m1.coupling, m2.coupling, m1.decay,
+                              m2.decay, m1.noise[:, nc:], m2.noise[:, nc:], noise_states)
+        if model.vibration_tones is not None:   # fixed phases: the oscillatory terms
+            from covins.vibration.oscillatory import oscillatory_phi_b
+
+            mid = model.drive(flight.sample(t0 + 0.5 * h))
+            omega_a = 0.5 * h[:, None, None] * (m1.core + m2.core)
+            ops = replace(ops, phi_b=ops.phi_b + oscillatory_phi_b(model, mid, t0, h, omega_a,
+                                                                   ops.phi_a))
+        return hi, ops
 
     # discretisation (numpy, vectorised) of the next chunk runs in a worker thread
     # while the recursion of this one runs here: numpy and the kernel release the GIL

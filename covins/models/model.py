@@ -118,6 +118,9 @@ class ErrorModel:
     vibration_dc : tuple of 3 floats
         Rectified vibration added to the anisoelastic products (f_y f_z,
         f_x f_z, f_x f_y), m^2/s^4 (fixed phases; see covins.vibration).
+    vibration_tones : ToneEnvironment or None
+        With fixed phases, the tones whose oscillatory terms the propagator
+        integrates exactly over each step (covins.vibration.oscillatory).
     alignment : Alignment
     groups_order : tuple of str
         Source groups in the order reports show them.
@@ -136,6 +139,7 @@ class ErrorModel:
     description: str = ""
     source: str = field(default="", compare=False)
     vibration_dc: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    vibration_tones: object = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if self.sensor_axes not in SENSOR_AXES:

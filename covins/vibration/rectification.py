@@ -7,13 +7,14 @@ g^2-sensitive (anisoelastic) gyro error D f_a f_b of the pair (a, b) gets
     f_a f_b = fbar_a fbar_b + (fbar_a v_b + v_a fbar_b) + v_a v_b,
 
 whose constant part over whole periods is r_ab = sum_i A_ai A_bi cos(alpha_ai - alpha_bi) / 2
-(equal harmonics only). The tones at i w0 and (i +/- j) w0 (hundreds of Hz)
-are not carried yet: against an exact closed form at rest with fixed C-130A
-phases (tests/test_vibration_exact.py) they change the east position sigma
-by 2e-2 after one minute and 1e-3 after 15 minutes, the tilts by less than
-2e-3; with independent random phases they are uncorrelated with the rectified
-part and add only in variance. What is carried is the rectified drift D r_ab,
-for the X gyro D_x r_yz, Y: D_y r_xz, Z: D_z r_xy:
+(equal harmonics only). With fixed phases the tones at i w0 and (i +/- j) w0
+(hundreds of Hz) are integrated exactly over each step as well
+(:mod:`covins.vibration.oscillatory`); against an exact closed form at rest
+(tests/test_vibration_exact.py) they change the east position sigma by
+2e-2 after one minute and 1e-3 after 15 minutes, the tilts by less than 2e-3.
+With independent random phases they are uncorrelated with the rectified part
+and add only in variance; they are not carried there yet. The rectified drift
+D r_ab, for the X gyro D_x r_yz, Y: D_y r_xz, Z: D_z r_xy:
 
 - fixed phases: r_ab is a constant added to the products (statistics
   conditional on the phases);
@@ -91,7 +92,10 @@ def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "unifo
                          "has no gyro_g2 block", key="vibration")
     g2 = {s.name: s for s in next(b for b in model.blocks if b.name == "gyro_g2").states}
     if phases == "fixed":
-        return dataclasses.replace(model, vibration_dc=tuple(rectified_products(env)))
+        if env.phase is None:
+            rectified_products(env)          # raises the clear error
+        return dataclasses.replace(model, vibration_dc=tuple(rectified_products(env)),
+                                   vibration_tones=env)
     if phases not in ("uniform", "diffusing"):
         raise InputError(f"vibration phases must be fixed, uniform or diffusing (got {phases!r})",
                          key="phases")
