@@ -16,6 +16,7 @@ A study file (TOML) or a built-in study (``c130a-total``)::
     off = ["gravity"]
 
     [mission]
+    alignment = "ground"            # or "none": overrides the model's alignment mode
     alignment_heading = "315 deg"   # overrides the model's alignment heading
 
     [vibration]
@@ -50,7 +51,7 @@ __all__ = ["Study", "load_study", "study_from_dict", "apply_overrides", "output_
 _KEYS = {
     "study": {"name", "description", "model", "mission", "outputs", "step", "at", "budget_at"},
     "sources": {"scale", "off", "only"},
-    "mission": {"alignment_heading"},
+    "mission": {"alignment_heading", "alignment"},
     "vibration": {"model", "phases", "phase_step", "phase_interval", "phase_seed"},
     "propagation": {"max_step", "max_angle"},
     "requirement": None,
@@ -156,6 +157,14 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
         raise InputError(f"cannot load mission: {exc}", source=source, where=where,
                          key="mission") from None
 
+    mode = data.get("mission", {}).get("alignment")
+    if mode is not None:
+        try:
+            model = dataclasses.replace(model, alignment=Alignment(str(mode),
+                                                                   model.alignment.heading))
+        except InputError as exc:
+            raise InputError(exc.detail, source=source, where="[mission]",
+                             key="alignment") from None
     heading = data.get("mission", {}).get("alignment_heading")
     if heading is not None:
         if heading not in ("mission", "uniform"):

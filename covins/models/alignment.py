@@ -67,6 +67,10 @@ def alignment_map(model: ErrorModel, drive: Drive) -> np.ndarray:
     """
     F = model.evaluate(drive).dense()
     n = model.layout.size
+    if "vibration" in model.layout:
+        # the vibration acts in flight, not during the ground alignment (as the
+        # rectified constant of fixed phases, absent from a drive at rest)
+        F[:, :, model.layout["vibration"]] = 0.0
     tilt = [model.layout.index(f"core.tilt_{a}") for a in "enu"]
     rows = [model.layout.index("core.vel_e"), model.layout.index("core.vel_n"), tilt[0]]
     others = [k for k in range(n) if k not in tilt]

@@ -1,0 +1,152 @@
+"""The seed's sinusoidal-series vibration Monte Carlo, as a compiled kernel.
+
+Following the seed's split (its Eqs. 25-26), the vibration-affected part is
+simulated on its own: the navigation core driven by the anisoelastic gyro
+terms D_i (fbar_a + v_a)(fbar_b + v_b), with the vibration v the sinusoidal
+series sampled at a high rate (RK4 at ``rate`` Hz; 1 kHz by default, where no
+sum or difference of the C-130A's 51 Hz harmonics aliases to zero, since
+51 k Hz is never a multiple of 1000 Hz for k <= 18). By linearity its
+statistics add to those of the rest of the model. The slowly varying parts
+(the core matrix A, C_s^n, the specific force fbar) are held over each
+second of the flight, as the seed held its 50-state part at a slow step.
+
+Each run draws its g^2 coefficients D ~ N(0, sigma_D^2) and its phases
+(uniform on [0, 2 pi), fixed for the run) from its own stream. The sinusoids
+are advanced by complex phasors, so no cosine is evaluated in the loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    from numba import njit
+except ImportError:  # pragma: no cover
+    def njit(*args, **kwargs):
+        return (lambda f: f) if not args or not callable(args[0]) else args[0]
+
+from covins.montecarlo.simulate import run_generator
+
+__all__ = ["simulate_vibration"]
+
+
+@njit(cache=True, nogil=True)
+def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out):
+    """RK4 over ``steps`` steps of h for every run; see the module docstring.
+
+    A (S, 9, 9), C (S, 3, 3) sensor -> ENU, fbar (S, 3); D (R, 3); amp_c (R, 3, K)
+    complex amplitudes A e^{j alpha}; rot_half (K,) = e^{j w_k h / 2};
+    record (M,) step indices; out (R, M, 9).
+    """
+    R = D.shape[0]
+    K = rot_half.shape[0]
+    S = A.shape[0]
+    x = np.zeros(9)
+    k1 = np.zeros(9)
+    k2 = np.zeros(9)
+    k3 = np.zeros(9)
+    k4 = np.zeros(9)
+    tmp = np.zeros(9)
+    b0 = np.zeros(9)
+    bm = np.zeros(9)
+    b1 = np.zeros(9)
+    ph = np.zeros(K, dtype=np.complex128)
+    for r in range(R):
+        x[:] = 0.0
+        for k in range(K):
+            ph[k] = 1.0 + 0.0j
+        m = 0
+        while m < record.shape[0] and record[m] == 0:
+            out[r, m, :] = x
+            m += 1
+        for n in range(steps):
+            s = min(int(n * h / slow_dt), S - 1)
+            a = A[s]
+            for which in range(3):
+                # phasors at t, t + h/2, t + h: advance after using
+                vx = 0.0
+                vy = 0.0
+                vz = 0.0
+                for k in range(K):
+                    vx += (amp_c[r, 0, k] * ph[k]).real
+                    vy += (amp_c[r, 1, k] * ph[k]).real
+                    vz += (amp_c[r, 2, k] * ph[k]).real
+                fx = fbar[s, 0] + vx
+                fy = fbar[s, 1] + vy
+                fz = fbar[s, 2] + vz
+                e0 = D[r, 0] * fy * fz
+                e1 = D[r, 1] * fx * fz
+                e2 = D[r, 2] * fx * fy
+                target = b0 if which == 0 else (bm if which == 1 else b1)
+                for i in range(9):
+                    target[i] = 0.0
+                for i in range(3):
+                    target[6 + i] = -(C[s, i, 0] * e0 + C[s, i, 1] * e1 + C[s, i, 2] * e2)
+                if which < 2:
+                    for k in range(K):
+                        ph[k] *= rot_half[k]
+            # RK4 on x' = a x + b(t)
+            for i in range(9):
+                v = 0.0
+                for j in range(9):
+                    v += a[i, j] * x[j]
+                k1[i] = v + b0[i]
+            for i in range(9):
+                tmp[i] = x[i] + 0.5 * h * k1[i]
+            for i in range(9):
+                v = 0.0
+                for j in range(9):
+                    v += a[i, j] * tmp[j]
+                k2[i] = v + bm[i]
+            for i in range(9):
+                tmp[i] = x[i] + 0.5 * h * k2[i]
+            for i in range(9):
+                v = 0.0
+                for j in range(9):
+                    v += a[i, j] * tmp[j]
+                k3[i] = v + bm[i]
+            for i in range(9):
+                tmp[i] = x[i] + h * k3[i]
+            for i in range(9):
+                v = 0.0
+                for j in range(9):
+                    v += a[i, j] * tmp[j]
+                k4[i] = v + b1[i]
+            for i in range(9):
+                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            if n % 1000 == 999:          # keep the phasors on the unit circle
+                for k in range(K):
+                    ph[k] /= abs(ph[k])
+            while m < record.shape[0] and record[m] == n + 1:
+                out[r, m, :] = x
+                m += 1
+
+
+def simulate_vibration(model, env, flight, times, runs, seed: int, rate: float = 1000.0):
+    """Core error states (R, K, 9) from the sinusoidal-series vibration alone.
+
+    The model gives sigma_D (its gyro_g2 states) and the core; ``env`` the
+    tones; phases are uniform per run. ``times`` must be multiples of 1/rate.
+    """
+    h = 1.0 / rate
+    times = np.asarray(times, dtype=float)
+    steps = int(round(times[-1] / h))
+    record = np.rint(times / h).astype(np.int64)
+    slow = np.arange(0.0, times[-1] + 1.0, 1.0)
+    slow = np.minimum(slow + 0.5, flight.duration)
+    drive = model.drive(flight.sample(slow))
+    A = np.ascontiguousarray(model.evaluate(drive).core[:, :9, :9])
+    C = np.ascontiguousarray(drive.c_sn)
+    fbar = np.ascontiguousarray(drive.f_s)
+    sigma = np.array([model.layout.state(f"gyro_g2.{a}").sigma0 for a in "xyz"])
+    gens = [run_generator(seed, r) for r in runs]
+    R, K = len(gens), env.frequency.size
+    D = np.empty((R, 3))
+    amp_c = np.empty((R, 3, K), dtype=complex)
+    for i, rng in enumerate(gens):
+        D[i] = rng.standard_normal(3) * sigma
+        amp_c[i] = env.amplitude * np.exp(1j * rng.uniform(0, 2 * np.pi, (3, K)))
+    rot_half = np.exp(1j * env.omega * h / 2)
+    out = np.zeros((R, times.size, 9))
+    _kernel(A, C, fbar, 1.0, h, steps, D, amp_c, rot_half, record, out)
+    return out

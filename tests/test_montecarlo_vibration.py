@@ -1,0 +1,66 @@
+"""The sinusoidal-series vibration Monte Carlo against the exact covariance.
+
+References: the closed form at rest with every oscillatory term
+(tests/test_vibration_exact.py) for the compiled kernel with fixed phases;
+for random phases, sample statistics with the kurtosis-corrected interval
+(the errors are far from Gaussian: D times sums of cosines of random phases).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from covins.covariance.propagate import propagate
+from covins.montecarlo.statistics import Moments, sigma_interval
+from covins.montecarlo.vibration import _kernel, simulate_vibration
+from covins.study import load_study
+from covins.vibration import load_environment
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_vibration_exact import exact_core_variance, setup  # noqa: E402
+
+
+def test_kernel_follows_the_exact_closed_form_with_fixed_phases():
+    """One g^2 coefficient at a time, RK4 at 1 kHz: within 3e-3 of each state's
+    largest value (RK4's error on the oscillatory part: (w h)^4 / 2880 = 2.5e-2
+    per cycle at 459 Hz and 1 ms steps, on a share of a few per cent; measured
+    at most 2.8e-3, and 3e-4 at the final time)."""
+    env, model, flight = setup(60.0)
+    times = np.linspace(5.0, 60.0, 12)
+    h = 1e-3
+    drive = model.drive(flight.sample(np.array([0.5])))
+    A = np.ascontiguousarray(model.evaluate(drive).core[:, :9, :9])
+    C, fbar = np.ascontiguousarray(drive.c_sn), np.ascontiguousarray(drive.f_s)
+    sigma = np.array([model.layout.state(f"gyro_g2.{a}").sigma0 for a in "xyz"])
+    for i in range(3):
+        D = np.zeros((1, 3))
+        D[0, i] = sigma[i]
+        out = np.zeros((1, times.size, 9))
+        _kernel(A, C, fbar, 1.0, h, int(round(60 / h)), D,
+                (env.amplitude * np.exp(1j * env.phase))[None],
+                np.exp(1j * env.omega * h / 2), np.rint(times / h).astype(np.int64), out)
+        alone = model.scaled({f"gyro_g2.{a}": 0.0 for j, a in enumerate("xyz") if j != i})
+        exact = np.sqrt(exact_core_variance(env, alone, flight, times))
+        scale = exact.max(axis=0) + 1e-300
+        assert np.all(np.abs(np.abs(out[0]) - exact) <= 3e-3 * scale), \
+            (np.abs(np.abs(out[0]) - exact) / scale).max(axis=0)
+
+
+def test_random_phase_monte_carlo_agrees_with_the_covariance():
+    study = load_study("vibration-15min")
+    env = load_environment("c130a")
+    times = np.arange(0.0, 120.1, 30.0)
+    runs = 150
+    samples = simulate_vibration(study.model, env, study.flight, times, range(runs), seed=5)
+    cov = propagate(study.model, study.flight, times)
+    sigma = np.sqrt(cov.state_var[-1, :9])
+    m = Moments.of(samples)
+    kurt = m.kurtosis[-1]
+    assert np.all(kurt > 4.0), kurt            # heavy tails: a chi-square interval would not hold
+    lo, hi = sigma_interval(m.std[-1], runs, 0.999, kurt)
+    inside = (lo <= sigma) & (sigma <= hi)
+    assert inside.all(), (m.std[-1] / sigma, lo / sigma, hi / sigma)
