@@ -12,7 +12,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from covins.covariance.propagate import propagate
 from covins.montecarlo.statistics import Moments, sigma_interval
