@@ -30,6 +30,19 @@ from covins.montecarlo.simulate import run_generator
 __all__ = ["simulate_vibration"]
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _stage(a, x, c, k, b, out, y):
+    """out = a (x + c k) + b: one Runge-Kutta stage of x' = a x + b (y: scratch)."""
+    n = x.shape[0]
+    for j in range(n):
+        y[j] = x[j] + c * k[j]
+    for i in range(n):
+        v = 0.0
+        for j in range(n):
+            v += a[i, j] * y[j]
+        out[i] = v + b[i]
+
+
 @njit(cache=True, nogil=True)
 def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out):
     """RK4 over ``steps`` steps of h for every run; see the module docstring.
@@ -46,7 +59,7 @@ def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out):
     k2 = np.zeros(9)
     k3 = np.zeros(9)
     k4 = np.zeros(9)
-    tmp = np.zeros(9)
+    y = np.zeros(9)
     b0 = np.zeros(9)
     bm = np.zeros(9)
     b1 = np.zeros(9)
@@ -86,32 +99,10 @@ def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out):
                     for k in range(K):
                         ph[k] *= rot_half[k]
             # RK4 on x' = a x + b(t)
-            for i in range(9):
-                v = 0.0
-                for j in range(9):
-                    v += a[i, j] * x[j]
-                k1[i] = v + b0[i]
-            for i in range(9):
-                tmp[i] = x[i] + 0.5 * h * k1[i]
-            for i in range(9):
-                v = 0.0
-                for j in range(9):
-                    v += a[i, j] * tmp[j]
-                k2[i] = v + bm[i]
-            for i in range(9):
-                tmp[i] = x[i] + 0.5 * h * k2[i]
-            for i in range(9):
-                v = 0.0
-                for j in range(9):
-                    v += a[i, j] * tmp[j]
-                k3[i] = v + bm[i]
-            for i in range(9):
-                tmp[i] = x[i] + h * k3[i]
-            for i in range(9):
-                v = 0.0
-                for j in range(9):
-                    v += a[i, j] * tmp[j]
-                k4[i] = v + b1[i]
+            _stage(a, x, 0.0, x, b0, k1, y)
+            _stage(a, x, 0.5 * h, k1, bm, k2, y)
+            _stage(a, x, 0.5 * h, k2, bm, k3, y)
+            _stage(a, x, h, k3, b1, k4, y)
             for i in range(9):
                 x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
             if n % 1000 == 999:          # keep the phasors on the unit circle
