@@ -115,6 +115,12 @@ def _cmd_mc(args: argparse.Namespace) -> int:
     spec = McSpec(args.study, tuple(args.set or ()), args.runs, args.seed, args.step,
                   args.output_step, args.batch_size, args.truth)
     study, times = _prepared(spec.study, spec.overrides, spec.step, spec.output_step)
+    if study.model.vibration_tones is not None:
+        raise InputError("covins mc does not simulate the oscillatory vibration terms of "
+                         "fixed phases yet; use vibration.phases = uniform or diffusing (their "
+                         "linear equivalents), or covins.montecarlo.vibration for the "
+                         "sinusoidal series", source=study.source, where="[vibration]",
+                         key="phases")
     names = mc_outputs(study, args.truth)
     kinds = [resolve(n, study.model).kind for n in names]
     units = [resolve(n, study.model).unit for n in names]

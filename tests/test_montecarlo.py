@@ -221,6 +221,12 @@ def test_bad_monte_carlo_input_is_a_clear_error(departure, tmp_path, capsys, arg
     assert message in capsys.readouterr().err
 
 
+def test_mc_refuses_what_it_cannot_simulate(tmp_path, capsys):
+    assert main(["mc", "vibration-15min", "--runs", "10", "--out", str(tmp_path / "o"),
+                 "--set", 'vibration.phases="fixed"']) == 2
+    assert "oscillatory vibration terms" in capsys.readouterr().err
+
+
 def test_mc_command_writes_stats_compare_and_summary(departure, tmp_path, capsys):
     out = tmp_path / "mc"
     assert main(["mc", departure, "--runs", "40", "--seed", "2", "--out", str(out),
