@@ -113,7 +113,7 @@ def _cmd_mc(args: argparse.Namespace) -> int:
         raise InputError(f"--runs must be at least 2 (got {args.runs})", key="runs")
     parse_executor(args.executor)
     spec = McSpec(args.study, tuple(args.set or ()), args.runs, args.seed, args.step,
-                  args.output_step, args.batch_size, args.truth)
+                  args.output_step, args.batch_size, args.truth, args.vibration)
     study, times = _prepared(spec.study, spec.overrides, spec.step, spec.output_step)
     if study.model.vibration_tones is not None:
         raise InputError("covins mc does not simulate the oscillatory vibration terms of "
@@ -137,7 +137,9 @@ def _cmd_mc(args: argparse.Namespace) -> int:
     cov = propagate(study.model, study.flight, times, max_step=study.max_step,
                     max_angle=study.max_angle, budget=False)
     cov_sigma = np.stack([output_sigma(cov, n) for n in names], axis=-1)
-    check = cross_check(moments, names, kinds, cov_sigma)
+    # vibration errors are far from Gaussian: kurtosis-corrected intervals
+    check = cross_check(moments, names, kinds, cov_sigma,
+                        kurtosis_corrected=spec.vibration == "series")
 
     def atomic_csv(path, header, rows):
         fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{path}.")
@@ -257,6 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output-step", type=_positive_float, default=60.0,
                    help="statistics every this many seconds")
     p.add_argument("--batch-size", type=int, default=100, help="runs per batch")
+    p.add_argument("--vibration", choices=("equivalent", "series"), default="equivalent",
+                   help="vibration studies: the covariance's linear equivalent (default) or "
+                        "the seed's sinusoidal series at 1 kHz, superposed on the slow model")
     p.add_argument("--truth", choices=("linear", "nonlinear"), default="linear",
                    help="linear error equations (default), or simulated IMU data through "
                         "the nonlinear navigation equations")

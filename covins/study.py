@@ -76,6 +76,7 @@ class Study:
     source: str
     requirements: tuple = ()
     allocation: dict = dataclasses.field(default_factory=dict)
+    vibration_env: str = "none"
 
 
 def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
@@ -229,7 +230,8 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
     return Study(name=str(head.get("name", source)), description=str(head.get("description", "")),
                  model=model, flight=flight, outputs=tuple(outputs), times=times,
                  budget_at=float(budget_at), max_step=max_step, max_angle=max_angle,
-                 source=source, requirements=tuple(requirements), allocation=allocation)
+                 source=source, requirements=tuple(requirements), allocation=allocation,
+                 vibration_env=str(data.get("vibration", {}).get("model", "none")))
 
 
 def _vibration(model, table: dict, source: str):

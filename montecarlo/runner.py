@@ -43,6 +43,7 @@ class McSpec:
     output_step: float
     batch_size: int
     truth: str = "linear"     # or "nonlinear": simulated IMU data and the navigation equations
+    vibration: str = "equivalent"   # or "series": the seed's sinusoidal series at 1 kHz
 
     @property
     def batches(self) -> int:
@@ -123,11 +124,43 @@ def run_batch(spec: McSpec, b: int) -> BatchSummary:
                                 spec.batch_runs(b), spec.seed)
         samples = np.zeros(core.shape[:2] + (study.model.layout.size,))
         samples[..., :core.shape[2]] = core
+    elif spec.vibration == "series":
+        samples = _series_samples(study, times, spec, b)
     else:
         samples = simulate(study.model, study.flight, times, spec.step, spec.batch_runs(b),
                            spec.seed)
     values = output_values(study, samples, study.flight.sample(times), spec.truth)
     return BatchSummary(b, Moments.of(values), values[:, -1, :])
+
+
+def _series_samples(study, times, spec: McSpec, b: int) -> np.ndarray:
+    """The seed's split: the model without vibration at the slow step, plus the
+    vibration-induced part from the sinusoidal series at 1 kHz, superposed run by
+    run with the same g^2 coefficients (seed Eqs. 25-26)."""
+    import dataclasses
+
+    from covins.montecarlo.simulate import initial_states, run_generator, simulate
+    from covins.montecarlo.vibration import simulate_vibration
+    from covins.vibration import load_environment
+
+    model = study.model
+    if "vibration" not in model.layout:
+        raise InputError("--vibration series needs a study with vibration (random phases)",
+                         source=study.source, where="[vibration]", key="model")
+    slow = dataclasses.replace(model, blocks=tuple(b_ for b_ in model.blocks
+                                                   if b_.name != "vibration"))
+    runs = spec.batch_runs(b)
+    samples = simulate(slow, study.flight, times, spec.step, runs, spec.seed)
+    x0 = initial_states(slow, study.flight.sample(np.array([0.0])),
+                        [run_generator(spec.seed, r) for r in runs])
+    g2 = slow.layout["gyro_g2"]
+    env = load_environment(study.vibration_env)
+    fast = simulate_vibration(slow, env, study.flight, times, runs, spec.seed,
+                              D=x0[:, g2], static=False)
+    full = np.zeros(samples.shape[:2] + (model.layout.size,))
+    full[..., :slow.layout.size] = samples
+    full[..., :9] += fast
+    return full
 
 
 def _batch_path(folder: Path, b: int) -> Path:
@@ -141,7 +174,7 @@ def _save(folder: Path, summary: BatchSummary, spec: McSpec) -> None:
     m = summary.moments
     np.savez(tmp, count=m.count, mean=m.mean, m2=m.m2, m4=m.m4_sum, final=summary.final,
              seed=spec.seed, runs=spec.runs, batch_size=spec.batch_size, step=spec.step,
-             truth=spec.truth)
+             truth=spec.truth, vibration=spec.vibration)
     os.replace(tmp, path)
 
 
@@ -154,7 +187,8 @@ def load_batches(folder: Path, spec: McSpec) -> dict[int, BatchSummary]:
             continue
         try:
             with np.load(path) as data:
-                if (str(data["truth"]) != spec.truth or int(data["seed"]) != spec.seed
+                if (str(data["truth"]) != spec.truth or str(data["vibration"]) != spec.vibration
+                        or int(data["seed"]) != spec.seed
                         or int(data["runs"]) != spec.runs
                         or int(data["batch_size"]) != spec.batch_size
                         or float(data["step"]) != spec.step):

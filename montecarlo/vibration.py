@@ -44,7 +44,7 @@ def _stage(a, x, c, k, b, out, y):
 
 
 @njit(cache=True, nogil=True)
-def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out):
+def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out, static=True):
     """RK4 over ``steps`` steps of h for every run; see the module docstring.
 
     A (S, 9, 9), C (S, 3, 3) sensor -> ENU, fbar (S, 3); D (R, 3); amp_c (R, 3, K)
@@ -90,6 +90,10 @@ def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out):
                 e0 = D[r, 0] * fy * fz
                 e1 = D[r, 1] * fx * fz
                 e2 = D[r, 2] * fx * fy
+                if not static:      # the static product belongs to the slow part
+                    e0 -= D[r, 0] * fbar[s, 1] * fbar[s, 2]
+                    e1 -= D[r, 1] * fbar[s, 0] * fbar[s, 2]
+                    e2 -= D[r, 2] * fbar[s, 0] * fbar[s, 1]
                 target = b0 if which == 0 else (bm if which == 1 else b1)
                 for i in range(9):
                     target[i] = 0.0
@@ -113,11 +117,16 @@ def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out):
                 m += 1
 
 
-def simulate_vibration(model, env, flight, times, runs, seed: int, rate: float = 1000.0):
+def simulate_vibration(model, env, flight, times, runs, seed: int, rate: float = 1000.0,
+                       D=None, static: bool = True):
     """Core error states (R, K, 9) from the sinusoidal-series vibration alone.
 
     The model gives sigma_D (its gyro_g2 states) and the core; ``env`` the
     tones; phases are uniform per run. ``times`` must be multiples of 1/rate.
+    With ``D`` (R, 3) given (the runs' g^2 coefficients drawn by the slow
+    simulation) and ``static`` False, only the vibration-induced part is
+    simulated, to be superposed on the slow part (the seed's Eqs. 25-26);
+    the phases then come from the second stream of each run.
     """
     h = 1.0 / rate
     times = np.asarray(times, dtype=float)
@@ -130,14 +139,22 @@ def simulate_vibration(model, env, flight, times, runs, seed: int, rate: float =
     C = np.ascontiguousarray(drive.c_sn)
     fbar = np.ascontiguousarray(drive.f_s)
     sigma = np.array([model.layout.state(f"gyro_g2.{a}").sigma0 for a in "xyz"])
-    gens = [run_generator(seed, r) for r in runs]
-    R, K = len(gens), env.frequency.size
-    D = np.empty((R, 3))
+    runs = list(runs)
+    R, K = len(runs), env.frequency.size
     amp_c = np.empty((R, 3, K), dtype=complex)
+    if D is None:
+        gens = [run_generator(seed, r) for r in runs]
+        D = np.empty((R, 3))
+        for i, rng in enumerate(gens):
+            D[i] = rng.standard_normal(3) * sigma
+    else:
+        gens = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed,
+                                                                           spawn_key=(r, 1))))
+                for r in runs]
     for i, rng in enumerate(gens):
-        D[i] = rng.standard_normal(3) * sigma
         amp_c[i] = env.amplitude * np.exp(1j * rng.uniform(0, 2 * np.pi, (3, K)))
     rot_half = np.exp(1j * env.omega * h / 2)
     out = np.zeros((R, times.size, 9))
-    _kernel(A, C, fbar, 1.0, h, steps, D, amp_c, rot_half, record, out)
+    _kernel(A, C, fbar, 1.0, h, steps, np.ascontiguousarray(D, dtype=float), amp_c, rot_half,
+            record, out, static)
     return out

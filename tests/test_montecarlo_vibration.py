@@ -63,3 +63,19 @@ def test_random_phase_monte_carlo_agrees_with_the_covariance():
     lo, hi = sigma_interval(m.std[-1], runs, 0.999, kurt)
     inside = (lo <= sigma) & (sigma <= hi)
     assert inside.all(), (m.std[-1] / sigma, lo / sigma, hi / sigma)
+
+
+def test_mc_command_superposes_the_sinusoidal_series_on_the_slow_model(tmp_path, capsys):
+    """covins mc --vibration series: the seed's split (slow model + sinusoidal
+    series at 1 kHz with the same g^2 coefficients), checked against the
+    covariance with kurtosis-corrected intervals."""
+    import json
+
+    from covins.cli import main
+
+    out = tmp_path / "mc"
+    assert main(["mc", "vibration-15min", "--runs", "40", "--seed", "3", "--out", str(out),
+                 "--vibration", "series", "--executor", "local:2", "--batch-size", "20",
+                 "--output-step", "300", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert all(c["pass"] for c in summary["compare"].values()), summary["compare"]
