@@ -44,7 +44,8 @@ def _stage(a, x, c, k, b, out, y):
 
 
 @njit(cache=True, nogil=True)
-def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out, static=True):
+def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out, static=True,
+            wander_every=0, wander_sigma=0.0, wander_seed=None):
     """RK4 over ``steps`` steps of h for every run; see the module docstring.
 
     A (S, 9, 9), C (S, 3, 3) sensor -> ENU, fbar (S, 3); D (R, 3); amp_c (R, 3, K)
@@ -65,6 +66,8 @@ def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out, stat
     b1 = np.zeros(9)
     ph = np.zeros(K, dtype=np.complex128)
     for r in range(R):
+        if wander_every > 0:
+            np.random.seed(wander_seed[r])      # numba's own generator, one seed per run
         x[:] = 0.0
         for k in range(K):
             ph[k] = 1.0 + 0.0j
@@ -109,6 +112,11 @@ def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out, stat
             _stage(a, x, h, k3, b1, k4, y)
             for i in range(9):
                 x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            if wander_every > 0 and n % wander_every == wander_every - 1:
+                for ax in range(3):              # each phase takes a Gaussian step
+                    for k in range(K):
+                        d = np.random.normal(0.0, wander_sigma)
+                        amp_c[r, ax, k] *= np.cos(d) + 1j * np.sin(d)
             if n % 1000 == 999:          # keep the phasors on the unit circle
                 for k in range(K):
                     ph[k] /= abs(ph[k])
@@ -118,7 +126,8 @@ def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out, stat
 
 
 def simulate_vibration(model, env, flight, times, runs, seed: int, rate: float = 1000.0,
-                       D=None, static: bool = True):
+                       D=None, static: bool = True, phase_step: float = 0.0,
+                       phase_interval: float = 0.0):
     """Core error states (R, K, 9) from the sinusoidal-series vibration alone.
 
     The model gives sigma_D (its gyro_g2 states) and the core; ``env`` the
@@ -126,7 +135,11 @@ def simulate_vibration(model, env, flight, times, runs, seed: int, rate: float =
     With ``D`` (R, 3) given (the runs' g^2 coefficients drawn by the slow
     simulation) and ``static`` False, only the vibration-induced part is
     simulated, to be superposed on the slow part (the seed's Eqs. 25-26);
-    the phases then come from the second stream of each run.
+    the phases then come from the second stream of each run. With
+    ``phase_step`` > 0 every phase takes an independent Gaussian step of that
+    sigma (rad) every ``phase_interval`` seconds (the seed: 1 deg every 20
+    samples), drawn by numba's generator seeded per run from the run's third
+    stream.
     """
     h = 1.0 / rate
     times = np.asarray(times, dtype=float)
@@ -155,6 +168,11 @@ def simulate_vibration(model, env, flight, times, runs, seed: int, rate: float =
         amp_c[i] = env.amplitude * np.exp(1j * rng.uniform(0, 2 * np.pi, (3, K)))
     rot_half = np.exp(1j * env.omega * h / 2)
     out = np.zeros((R, times.size, 9))
+    every = int(round(phase_interval / h)) if phase_step > 0 else 0
+    if phase_step > 0 and (every < 1 or abs(every * h - phase_interval) > 1e-9):
+        raise ValueError("the phase interval must be a whole number of samples")
+    wander_seed = np.array([np.random.SeedSequence(seed, spawn_key=(r, 2)).generate_state(1)[0]
+                            for r in runs], dtype=np.int64)
     _kernel(A, C, fbar, 1.0, h, steps, np.ascontiguousarray(D, dtype=float), amp_c, rot_half,
-            record, out, static)
+            record, out, static, every, float(phase_step), wander_seed)
     return out

@@ -79,3 +79,20 @@ def test_mc_command_superposes_the_sinusoidal_series_on_the_slow_model(tmp_path,
                  "--output-step", "300", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert all(c["pass"] for c in summary["compare"].values()), summary["compare"]
+
+
+def test_phase_wander_is_reproducible_and_off_by_default():
+    import math
+
+    study = load_study("vibration-15min")
+    env = load_environment("c130a")
+    times = np.array([0.0, 10.0, 20.0])
+    base = simulate_vibration(study.model, env, study.flight, times, range(3), 2)
+    still = simulate_vibration(study.model, env, study.flight, times, range(3), 2,
+                               phase_step=0.0, phase_interval=0.02)
+    a = simulate_vibration(study.model, env, study.flight, times, range(3), 2,
+                           phase_step=math.radians(1.0), phase_interval=0.02)
+    b = simulate_vibration(study.model, env, study.flight, times, [0, 1, 2], 2,
+                           phase_step=math.radians(1.0), phase_interval=0.02)
+    assert np.array_equal(base, still)
+    assert np.array_equal(a, b) and not np.array_equal(a, base)

@@ -149,7 +149,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     times : array_like
         Increasing output times in [0, flight.duration], s.
     max_step : float
-        Longest internal step, s.
+        Longest internal step, s (shortened so that no Markov state decays by
+        more than exp(-0.25) in one step).
     max_angle : float
         Largest heading + pitch + roll change in one step, rad (keeps the
         Magnus error small where the sensor axes turn).
@@ -172,6 +173,14 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         raise ValueError("output times must be a non-empty increasing 1-D array")
     if times[0] < 0 or times[-1] > flight.duration + 1e-9:
         raise ValueError(f"output times must lie in [0, {flight.duration:g}] s")
+    # the phi-function series of structured_step want |decay x step| <= 0.5
+    speed = flight.sample(np.linspace(0.0, flight.duration, 2001)).ground_speed.max()
+    rates = [1.0 / s.time_constant for s in model.layout.states
+             if s.kind == "markov" and s.time_constant > 0]
+    rates += [speed / s.distance for s in model.layout.states
+              if s.kind == "markov" and s.distance > 0]
+    if rates and max(rates) > 0:
+        max_step = min(max_step, 0.25 / max(rates))
     grid = internal_grid(flight, times, max_step, max_angle)
     record = np.searchsorted(grid, times - 1e-9)
     nc, n = model.n_core, model.layout.size
