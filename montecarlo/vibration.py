@@ -44,8 +44,8 @@ def _stage(a, x, c, k, b, out, y):
 
 
 @njit(cache=True, nogil=True)
-def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out, static=True,
-            wander_every=0, wander_sigma=0.0, wander_seed=None):
+def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out, static,
+            wander_every, wander_sigma, wander_seed):
     """RK4 over ``steps`` steps of h for every run; see the module docstring.
 
     A (S, 9, 9), C (S, 3, 3) sensor -> ENU, fbar (S, 3); D (R, 3); amp_c (R, 3, K)

@@ -41,7 +41,8 @@ def test_kernel_follows_the_exact_closed_form_with_fixed_phases():
         out = np.zeros((1, times.size, 9))
         _kernel(A, C, fbar, 1.0, h, int(round(60 / h)), D,
                 (env.amplitude * np.exp(1j * env.phase))[None],
-                np.exp(1j * env.omega * h / 2), np.rint(times / h).astype(np.int64), out)
+                np.exp(1j * env.omega * h / 2), np.rint(times / h).astype(np.int64), out,
+                True, 0, 0.0, np.zeros(1, dtype=np.int64))
         alone = model.scaled({f"gyro_g2.{a}": 0.0 for j, a in enumerate("xyz") if j != i})
         exact = np.sqrt(exact_core_variance(env, alone, flight, times))
         scale = exact.max(axis=0) + 1e-300
