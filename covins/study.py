@@ -77,6 +77,7 @@ class Study:
     requirements: tuple = ()
     allocation: dict = dataclasses.field(default_factory=dict)
     vibration_env: str = "none"
+    vibration_wander: tuple[float, float] = (0.0, 0.0)   # phase step (rad), interval (s)
 
 
 def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
@@ -231,7 +232,16 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
                  model=model, flight=flight, outputs=tuple(outputs), times=times,
                  budget_at=float(budget_at), max_step=max_step, max_angle=max_angle,
                  source=source, requirements=tuple(requirements), allocation=allocation,
-                 vibration_env=str(data.get("vibration", {}).get("model", "none")))
+                 vibration_env=str(data.get("vibration", {}).get("model", "none")),
+                 vibration_wander=_wander(data.get("vibration", {}), source))
+
+
+def _wander(table: dict, source: str) -> tuple[float, float]:
+    """(phase step, interval) of diffusing phases, else (0, 0)."""
+    if table.get("phases", "uniform") != "diffusing":
+        return 0.0, 0.0
+    return (_quantity(table, "phase_step", "angle", source, "[vibration]", math.radians(1.0)),
+            _quantity(table, "phase_interval", "time", source, "[vibration]", 0.02))
 
 
 def _vibration(model, table: dict, source: str):

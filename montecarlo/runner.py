@@ -155,8 +155,10 @@ def _series_samples(study, times, spec: McSpec, b: int) -> np.ndarray:
                         [run_generator(spec.seed, r) for r in runs])
     g2 = slow.layout["gyro_g2"]
     env = load_environment(study.vibration_env)
+    step, interval = study.vibration_wander
     fast = simulate_vibration(slow, env, study.flight, times, runs, spec.seed,
-                              D=x0[:, g2], static=False)
+                              D=x0[:, g2], static=False, phase_step=step,
+                              phase_interval=interval)
     full = np.zeros(samples.shape[:2] + (model.layout.size,))
     full[..., :slow.layout.size] = samples
     full[..., :9] += fast
