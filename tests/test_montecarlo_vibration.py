@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from covins.covariance.propagate import propagate
 from covins.montecarlo.statistics import Moments, sigma_interval
@@ -97,3 +98,22 @@ def test_phase_wander_is_reproducible_and_off_by_default():
                            phase_step=math.radians(1.0), phase_interval=0.02)
     assert np.array_equal(base, still)
     assert np.array_equal(a, b) and not np.array_equal(a, base)
+
+
+@pytest.mark.slow
+def test_diffusing_phase_monte_carlo_agrees_with_the_covariance():
+    """The seed's phase wander (1 deg every 20 samples at 1 kHz), 600 runs over
+    15 minutes (about 2.5 min): the covariance's Markov equivalent lies inside
+    the kurtosis-corrected intervals (measured ratios 0.89-1.08)."""
+    import math
+
+    study = load_study("vibration-15min", ['vibration.phases="diffusing"'])
+    env = load_environment("c130a")
+    times = np.arange(0.0, 900.1, 150.0)
+    runs = 600
+    samples = simulate_vibration(study.model, env, study.flight, times, range(runs), 5,
+                                 phase_step=math.radians(1.0), phase_interval=0.02)
+    sigma = np.sqrt(propagate(study.model, study.flight, times).state_var[-1, :9])
+    m = Moments.of(samples)
+    lo, hi = sigma_interval(m.std[-1], runs, 0.999, m.kurtosis[-1])
+    assert np.all((lo <= sigma) & (sigma <= hi)), (m.std[-1] / sigma)
