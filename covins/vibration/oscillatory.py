@@ -114,11 +114,11 @@ def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a) -> np.ndarray:
         nu = k * w0
         jn = 1j * nu
         # (j nu I - A)^-1 applied to (e^{j nu h} I - e^{A h}) b_k, by the Neumann series
-        rhs = np.exp(jn * h)[:, None, None] * bk - phi_a @ bk
+        rhs = np.exp(jn * h)[:, None, None] * bk - (phi_a @ bk.real + 1j * (phi_a @ bk.imag))
         term = rhs / jn
         acc = term.copy()
-        for _ in range(4):
-            term = A @ term / jn
+        for _ in range(3):                    # |A| / nu ~ 1e-4: three terms reach 1e-12
+            term = (A @ term.real + 1j * (A @ term.imag)) / jn
             acc += term
         local += 2 * (acc * np.exp(jn * t0)[:, None, None]).real
     extra[:, :, affected] = local
