@@ -47,15 +47,16 @@ def harmonic_coefficients(env) -> tuple[np.ndarray, np.ndarray]:
 def _product_coefficients(vt: np.ndarray, fbar: np.ndarray, a: int, b: int) -> np.ndarray:
     """P_k (N, 2K + 1) of (fbar_a + v_a)(fbar_b + v_b) at k = 0..2K (k = 0 left out)."""
     K = vt.shape[1] - 1
-    out = np.zeros((fbar.shape[0], 2 * K + 1), dtype=complex)
-    out[:, :K + 1] += fbar[:, a, None] * vt[b][None, :] + vt[a][None, :] * fbar[:, b, None]
+    vv = np.zeros(2 * K + 1, dtype=complex)      # vibration x vibration: the same at all times
     for l in range(1, K + 1):
         for m in range(1, K + 1):
-            out[:, l + m] += vt[a, l] * vt[b, m]
+            vv[l + m] += vt[a, l] * vt[b, m]
             if l > m:
-                out[:, l - m] += vt[a, l] * np.conj(vt[b, m])
+                vv[l - m] += vt[a, l] * np.conj(vt[b, m])
             elif m > l:
-                out[:, m - l] += np.conj(vt[a, l]) * vt[b, m]
+                vv[m - l] += np.conj(vt[a, l]) * vt[b, m]
+    out = np.broadcast_to(vv, (fbar.shape[0], 2 * K + 1)).copy()
+    out[:, :K + 1] += fbar[:, a, None] * vt[b][None, :] + vt[a][None, :] * fbar[:, b, None]
     out[:, 0] = 0.0
     return out
 
