@@ -30,9 +30,16 @@ def summary(run: StudyResult) -> dict:
         "elasticity": run.elasticity,
         "what_if": run.what_if,
         "allocation": run.allocation,
+        "vibration_drift_dph": _vibration_drift(run.study.model),
         "elapsed_s": float(result.elapsed_s),
         "internal_steps": int(result.steps),
     }
+
+
+def _vibration_drift(model) -> dict:
+    from covins.vibration.rectification import drift_deg_per_hour
+
+    return {k: float(v) for k, v in drift_deg_per_hour(model).items()}
 
 
 def write_study(run: StudyResult, folder: Path) -> list[Path]:

@@ -120,6 +120,12 @@ def test_vibration_is_a_source_group_in_budgets(tmp_path, capsys):
     import json
     summary = json.loads(capsys.readouterr().out)
     assert "vibration" in summary["group_budget"]
+    # the rectified drift per gyro in deg/hr: sigma_D sqrt(E[r^2]) for random phases
+    env = load_environment("c130a")
+    sigma_d = 0.07 * math.pi / 180 / 3600 / 9.80665**2
+    expected = sigma_d * np.sqrt(mean_square_products(env)) * 180 / math.pi * 3600
+    got = [summary["vibration_drift_dph"][f"{a} gyro"] for a in "xyz"]
+    assert np.allclose(got, expected, rtol=1e-12)
     # at rest the static g^2 products vanish: vibration is all there is
     assert summary["group_budget"]["vibration"]["radial_ft"] == pytest.approx(
         summary["outputs"]["radial_ft"], rel=1e-9)

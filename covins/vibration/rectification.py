@@ -42,7 +42,7 @@ from covins.models.states import ErrorState
 from covins.vibration.environment import ToneEnvironment
 
 __all__ = ["PAIRS", "rectified_products", "mean_square_products", "phase_difference_rate",
-           "with_vibration"]
+           "with_vibration", "drift_deg_per_hour"]
 
 #: The anisoelastic pair of each gyro (sensor axes): X: (y, z), Y: (x, z), Z: (x, y).
 PAIRS = ((1, 2), (0, 2), (0, 1))
@@ -114,10 +114,20 @@ def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "unifo
 
 
 def drift_deg_per_hour(model: ErrorModel) -> dict[str, float]:
-    """Sigma of the rectified drift per gyro, deg/hr (uniform or diffusing phases)."""
+    """Sigma of the rectified vibration drift per gyro, deg/hr.
+
+    Random or diffusing phases: the vibration states' sigmas,
+    sigma_D sqrt(E[r^2]); fixed phases: sigma_D |r| (the drift is D r).
+    Empty without vibration.
+    """
+    to_dph = 180 / math.pi * 3600
     out = {}
     for b in model.blocks:
         if b.name == "vibration":
             for s in b.states:
-                out[s.name] = s.sigma0 * 180 / math.pi * 3600
+                out[f"{s.name.split('.')[1]} gyro"] = s.sigma0 * to_dph
+    if not out and any(model.vibration_dc):
+        for k, axis in enumerate("xyz"):
+            sigma = model.layout.state(f"gyro_g2.{axis}").sigma0
+            out[f"{axis} gyro"] = sigma * abs(model.vibration_dc[k]) * to_dph
     return out
