@@ -149,3 +149,53 @@ def test_bad_environments_are_clear_errors(tmp_path, text, message):
     with pytest.raises(InputError) as info:
         load_environment(path)
     assert str(path) in str(info.value) and message in str(info.value)
+
+
+@pytest.mark.parametrize("gamma, theta", [(0.0, 0.0), (1.0, 0.0), (1.0, 2.0), (0.6, 0.7)])
+def test_cross_axis_coherence_mean_square_by_sampling_the_phases(gamma, theta):
+    """E[r^2] against a large sample of wrapped-normal phase differences
+    (mean resultant length gamma: variance -2 ln gamma); gamma = 1, theta = 0 is
+    the coherent limit r = sum c / 2."""
+    env = ToneEnvironment("c", np.array([51.0, 102.0]), np.array([[0.3, 0.2], [0.0, 0.0],
+                                                                    [1.2, 0.5]]),
+                          coherence=(0.0, gamma, 0.0), relative_phase=(0.0, theta, 0.0))
+    c = np.array([0.3 * 1.2, 0.2 * 0.5])
+    rng = np.random.default_rng(0)
+    n = 400000
+    if gamma == 0:
+        d = rng.uniform(0, 2 * np.pi, (n, 2))
+    else:
+        d = theta + rng.normal(0, math.sqrt(-2 * math.log(gamma)) if gamma < 1 else 0, (n, 2))
+    r = (c * np.cos(d)).sum(axis=1) / 2
+    got = mean_square_products(env)[1]
+    assert got == pytest.approx(np.mean(r**2), rel=1e-2)
+    if gamma == 1 and theta == 0:
+        assert got == pytest.approx(c.sum() ** 2 / 4, rel=1e-12)
+
+
+def test_coherence_outside_0_1_is_refused(tmp_path):
+    path = tmp_path / "env.toml"
+    path.write_text('[tones]\nfrequency = ["51 Hz"]\nx = ["1 g"]\ny = ["1 g"]\nz = ["1 g"]\n'
+                    '[correlation.xy]\ncoherence = 1.5\n')
+    with pytest.raises(InputError, match=r"coherence must lie in \[0, 1\]"):
+        load_environment(path)
+
+
+def test_coherent_axes_keep_the_mean_rectified_drift_correlated_with_d():
+    """Fully coherent x and z in phase: r is the constant sum c / 2, so uniform
+    phases give exactly the fixed-phase (in-phase) rectified result."""
+    import dataclasses as dc
+
+    base, _ = _one_tone_model("uniform")
+    model = load_model("sign3").only(["gyro_g2.y"])
+    model = dc.replace(model, earth=base.earth, alignment=base.alignment)
+    env = ToneEnvironment("xz", np.array([51.0]), np.array([[0.3], [0.0], [1.2]]),
+                          coherence=(0.0, 1.0, 0.0), relative_phase=(0.0, 0.0, 0.0))
+    coherent = with_vibration(model, env, "uniform")
+    fixed = dc.replace(with_vibration(model, dc.replace(env, phase=np.zeros((3, 1))), "fixed"),
+                       vibration_tones=None)
+    flight = _rest(1200.0)
+    times = np.arange(100.0, 1201.0, 100.0)
+    a = propagate(coherent, flight, times).state_var[:, :9]
+    b = propagate(fixed, flight, times).state_var[:, :9]
+    assert np.allclose(a, b, rtol=1e-10, atol=1e-30)

@@ -35,6 +35,11 @@ class ToneEnvironment:
         Fixed phases alpha_ai (rad), when given.
     axes : str
         The sensor-axis convention the amplitudes refer to.
+    coherence, relative_phase : 3-tuples for the pairs (y, z), (x, z), (x, y)
+        Cross-axis correlation with random phases: the phase difference of a
+        pair at every harmonic is wrapped-normal about ``relative_phase`` with
+        mean resultant length ``coherence`` (0: independent axes, the seed's
+        assumption; 1: fully coherent).
     """
 
     name: str
@@ -43,6 +48,8 @@ class ToneEnvironment:
     phase: np.ndarray | None = None
     axes: str = "down-nose-right"
     description: str = ""
+    coherence: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    relative_phase: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         f = np.asarray(self.frequency, dtype=float)
@@ -56,6 +63,9 @@ class ToneEnvironment:
             raise InputError("tone amplitudes must be finite and >= 0", key="amplitude")
         if self.phase is not None and np.shape(self.phase) != (3, f.size):
             raise InputError(f"phases must be 3 axes x {f.size} tones", key="phase")
+        if any(not 0.0 <= c <= 1.0 for c in self.coherence):
+            raise InputError(f"coherence must lie in [0, 1] (got {self.coherence})",
+                             key="coherence")
 
     @property
     def omega(self) -> np.ndarray:
@@ -94,9 +104,27 @@ def load_environment(name_or_path) -> ToneEnvironment:
     phase = None
     if any(f"phase_{a}" in tones for a in "xyz"):
         phase = np.stack([read(f"phase_{a}", "angle", "angles") for a in "xyz"])
+    coherence, relative = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    corr = data.get("correlation", {})
+    for key, table in corr.items():
+        pairs = {"yz": 0, "xz": 1, "xy": 2}
+        if key not in pairs or not isinstance(table, dict):
+            raise InputError("expected tables yz, xz, xy", source=source, where="[correlation]",
+                             key=key)
+        value = table.get("coherence", 0.0)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError("coherence must be a number in [0, 1]", source=source,
+                             where=f"[correlation.{key}]", key="coherence")
+        coherence[pairs[key]] = float(value)
+        try:
+            relative[pairs[key]] = parse_quantity(table.get("phase", "0 deg"), "angle")
+        except UnitError as exc:
+            raise InputError(str(exc), source=source, where=f"[correlation.{key}]",
+                             key="phase") from None
     try:
         return ToneEnvironment(str(head.get("name", source)), frequency, amplitude, phase,
                                str(head.get("axes", "down-nose-right")),
-                               str(head.get("description", "")))
+                               str(head.get("description", "")), tuple(coherence),
+                               tuple(relative))
     except InputError as exc:
         raise exc.located(source=source, where="[tones]") from None

@@ -41,8 +41,8 @@ from covins.models.model import ErrorModel
 from covins.models.states import ErrorState
 from covins.vibration.environment import ToneEnvironment
 
-__all__ = ["PAIRS", "rectified_products", "mean_square_products", "phase_difference_rate",
-           "with_vibration", "drift_deg_per_hour"]
+__all__ = ["PAIRS", "rectified_products", "mean_products", "mean_square_products",
+           "phase_difference_rate", "with_vibration", "drift_deg_per_hour"]
 
 #: The anisoelastic pair of each gyro (sensor axes): X: (y, z), Y: (x, z), Z: (x, y).
 PAIRS = ((1, 2), (0, 2), (0, 1))
@@ -59,9 +59,34 @@ def rectified_products(env: ToneEnvironment, phase=None) -> np.ndarray:
 
 
 def mean_square_products(env: ToneEnvironment) -> np.ndarray:
-    """E[r_ab^2] over independent uniform phases: sum_i (A_ai A_bi)^2 / 8, m^4/s^8."""
+    """E[r_ab^2] over random phases, m^4/s^8.
+
+    Independent uniform phases: sum_i (A_ai A_bi)^2 / 8. With cross-axis
+    coherence gamma and relative phase theta (the phase difference
+    wrapped-normal: E[e^{j d}] = gamma e^{j theta}, E[e^{2 j d}] = gamma^4 e^{2 j theta}),
+    with c_i = A_ai A_bi, independent harmonics:
+
+        E[r^2] = 1/4 [ sum_i c_i^2 (1 + gamma^4 cos 2 theta) / 2
+                       + (sum_i c_i)^2 gamma^2 cos^2 theta - sum_i c_i^2 gamma^2 cos^2 theta ].
+    """
     A = env.amplitude
-    return np.array([np.sum((A[a] * A[b]) ** 2) / 8 for a, b in PAIRS])
+    out = []
+    for k, (a, b) in enumerate(PAIRS):
+        c = A[a] * A[b]
+        g, th = env.coherence[k], env.relative_phase[k]
+        m1 = g * math.cos(th)
+        second = np.sum(c**2) * (1 + g**4 * math.cos(2 * th)) / 2
+        cross = np.sum(c) ** 2 * m1**2 - np.sum(c**2) * m1**2
+        out.append((second + cross) / 4)
+    return np.array(out)
+
+
+def mean_products(env: ToneEnvironment) -> np.ndarray:
+    """E[r_ab] over random phases: sum_i A_ai A_bi gamma cos(theta) / 2 (zero for
+    independent axes), m^2/s^4."""
+    A = env.amplitude
+    return np.array([np.sum(A[a] * A[b]) * env.coherence[k] * math.cos(env.relative_phase[k]) / 2
+                     for k, (a, b) in enumerate(PAIRS)])
 
 
 def phase_difference_rate(step: float, interval: float) -> float:
@@ -99,7 +124,14 @@ def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "unifo
     if phases not in ("uniform", "diffusing"):
         raise InputError(f"vibration phases must be fixed, uniform or diffusing (got {phases!r})",
                          key="phases")
-    rms = np.sqrt(mean_square_products(env))
+    # with coherent axes r has a mean: D rbar is a multiple of D (added to the
+    # products like a fixed rectified constant) and only the fluctuation D (r - rbar),
+    # uncorrelated with D, becomes the vibration state
+    rbar = mean_products(env)
+    rms = np.sqrt(np.maximum(mean_square_products(env) - rbar**2, 0.0))
+    if phases == "diffusing" and np.any(rbar != 0):
+        raise InputError("diffusing phases lose any cross-axis coherence; give coherent axes "
+                         "with uniform or fixed phases", key="phases")
     kind, tau = "constant", 0.0
     if phases == "diffusing":
         if not (diffusion_rate and diffusion_rate > 0):
@@ -110,7 +142,8 @@ def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "unifo
                    time_constant=tau)
         for k, axis in enumerate("xyz"))
     block = Block(BLOCK_TYPES["vibration"], "vibration", "vibration", states)
-    return dataclasses.replace(model, blocks=model.blocks + (block,))
+    return dataclasses.replace(model, blocks=model.blocks + (block,),
+                               vibration_dc=tuple(float(x) for x in rbar))
 
 
 def drift_deg_per_hour(model: ErrorModel) -> dict[str, float]:
