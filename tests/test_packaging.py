@@ -64,3 +64,10 @@ def test_ci_runs_the_readme_test_command():
     assert len(setup) == 2, setup
     ci = (REPO / ".ci" / "run").read_text()
     assert setup[1] in ci
+
+
+def test_quickstart_example_runs():
+    result = subprocess.run([sys.executable, str(REPO / "examples" / "quickstart.py")],
+                            capture_output=True, text=True, cwd=Path(sys.executable).parent)
+    assert result.returncode == 0, result.stderr
+    assert "CEP after 8.04 h" in result.stdout
