@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from covins.covariance.outputs import circular_error_probable, resolve
+from covins.covariance.outputs import output_budget, resolve
 from covins.errors import InputError
 
 __all__ = ["source_variances", "elasticities", "what_if", "Requirement", "Allocation",
@@ -44,29 +44,11 @@ def source_variances(result, at: int):
 
 
 def _output_from(result, name: str, at: int, v: np.ndarray) -> np.ndarray:
-    """Output value (SI) at index ``at`` with source variance factors v (..., S)."""
-    out = resolve(name, result.model)
-    core, latlon, own = source_variances(result, at)
-    nc = result.model.n_core
-    layout = result.model.layout
-    scale_n = result.model.earth.radius + result.alt[at]
-    scale_e = scale_n * math.cos(result.lat[at])
-    if out.kind == "state":
-        k = layout.index(out.state)
-        if k < nc:
-            var = v @ core[:, k]
-        else:
-            var = v @ np.where([s.index == k for s in result.sources], own, 0.0)
-        factor = {"north": scale_n, "east": scale_e}.get(out.scale, 1.0)
-        return np.sqrt(np.maximum(var, 0.0)) * factor
-    cov2 = np.empty(v.shape[:-1] + (2, 2))
-    cov2[..., 0, 0] = scale_n**2 * (v @ core[:, 1])
-    cov2[..., 1, 1] = scale_e**2 * (v @ core[:, 0])
-    cov2[..., 0, 1] = cov2[..., 1, 0] = scale_n * scale_e * (v @ latlon)
-    if out.kind == "radial":
-        return np.sqrt(np.maximum(cov2[..., 0, 0] + cov2[..., 1, 1], 0.0))
-    cep = circular_error_probable(cov2)
-    return cep if out.kind == "cep" else cep / result.time[at]
+    """Output value (SI) at index ``at`` with source variance factors v (..., S):
+    :func:`~covins.covariance.outputs.output_budget` with v as the combination."""
+    v = np.asarray(v, dtype=float)
+    values = output_budget(result, name, at, v.reshape(-1, v.shape[-1]))
+    return values.reshape(v.shape[:-1])
 
 
 def elasticities(result, names, at: int = -1) -> np.ndarray:
