@@ -36,7 +36,7 @@ import numpy as np
 from covins.covariance._recursion import advance, advance_numpy
 from covins.covariance.discretize import GAUSS2, structured_step
 from covins.covariance.sources import Source, model_sources
-from covins.models.alignment import alignment_maps, initial_covariance
+from covins.models.alignment import alignment_maps, covariance_from_maps
 from covins.models.model import ErrorModel
 
 __all__ = ["CovarianceResult", "propagate", "internal_grid"]
@@ -118,8 +118,8 @@ def _initial_state(model: ErrorModel, flight, sources):
     alignment maps, so the sources add up to P0 also for a random heading.
     """
     traj0 = flight.sample(np.array([0.0]))
-    P0 = initial_covariance(model, traj0)
-    T, weights = alignment_maps(model, traj0)
+    T, weights = alignment_maps(model, traj0)       # once: P0 and the sources share it
+    P0 = covariance_from_maps(model, T, weights)
     nc = model.n_core
     S = len(sources)
     p_cc = np.zeros((S, nc, nc))

@@ -36,7 +36,8 @@ from covins.frames import dcm_body_to_enu
 from covins.models.core import Drive
 from covins.models.model import ErrorModel
 
-__all__ = ["rest_drive", "alignment_map", "alignment_maps", "initial_covariance"]
+__all__ = ["rest_drive", "alignment_map", "alignment_maps", "covariance_from_maps",
+           "initial_covariance"]
 
 _GAUSS_NODES = 24
 
@@ -117,8 +118,12 @@ def initial_covariance(model: ErrorModel, traj) -> np.ndarray:
     alignment heading (the trajectory's at t = 0, a given angle, or the exact
     average over a uniform heading).
     """
+    return covariance_from_maps(model, *alignment_maps(model, traj))
+
+
+def covariance_from_maps(model: ErrorModel, T: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """P0 = sum_k w_k T_k diag(sigma0^2) T_k' from :func:`alignment_maps`."""
     s = _sources(model)
-    T, weights = alignment_maps(model, traj)
     return _symmetric(np.einsum("k,kij,j,klj->il", weights, T, s, T))
 
 
