@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from covins.errors import InputError
-from covins.inputfiles import read_toml
+from covins.inputfiles import read_quantity, read_toml
 from covins.models import Alignment, ErrorModel, load_model
 from covins.profile import Flight, fly, load_mission
 from covins.units import UnitError, parse_quantity
@@ -107,17 +107,6 @@ def load_study(name_or_path, overrides: list[str] = ()) -> Study:
     return study_from_dict(apply_overrides(data, list(overrides), source), source)
 
 
-def _quantity(table: dict, key: str, kind: str, source: str, where: str, default=None):
-    if key not in table:
-        if default is None:
-            raise InputError(f"missing; expected {kind}", source=source, where=where, key=key)
-        return default
-    try:
-        return parse_quantity(table[key], kind)
-    except UnitError as exc:
-        raise InputError(str(exc), source=source, where=where, key=key) from None
-
-
 def output_times(flight: Flight, step: float, extra=()) -> np.ndarray:
     """The output grid: every ``step`` s, the segment ends, extra times, the end."""
     times = np.arange(0.0, flight.duration, step)
@@ -170,7 +159,7 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
     heading = data.get("mission", {}).get("alignment_heading")
     if heading is not None:
         if heading not in ("mission", "uniform"):
-            heading = _quantity(data["mission"], "alignment_heading", "angle", source,
+            heading = read_quantity(data["mission"], "alignment_heading", "angle", source,
                                 "[mission]")
         model = dataclasses.replace(model, alignment=Alignment(model.alignment.mode, heading))
 
@@ -200,7 +189,7 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
             raise InputError(f"unknown output {name!r}; expected one of {', '.join(known[:15])}, "
                              "or state:<state name>", source=source, where=where,
                              key="outputs")
-    step = _quantity(head, "step", "time", source, where, 1.0)
+    step = read_quantity(head, "step", "time", source, where, 1.0)
     if not step > 0:
         raise InputError("step must be positive", source=source, where=where, key="step")
     extra = []
@@ -217,11 +206,11 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
                          where=where, key="at")
     times = output_times(flight, step, extra)
     budget_at = head.get("budget_at", "end")
-    budget_at = flight.duration if budget_at == "end" else _quantity(
+    budget_at = flight.duration if budget_at == "end" else read_quantity(
         head, "budget_at", "time", source, where)
     prop = data.get("propagation", {})
-    max_step = _quantity(prop, "max_step", "time", source, "[propagation]", 5.0)
-    max_angle = _quantity(prop, "max_angle", "angle", source, "[propagation]", 0.05)
+    max_step = read_quantity(prop, "max_step", "time", source, "[propagation]", 5.0)
+    max_angle = read_quantity(prop, "max_angle", "angle", source, "[propagation]", 0.05)
     if not (max_step > 0 and 0 < max_angle <= math.pi):
         raise InputError("max_step and max_angle must be positive", source=source,
                          where="[propagation]", key="max_step")
@@ -240,8 +229,8 @@ def _wander(table: dict, source: str) -> tuple[float, float]:
     """(phase step, interval) of diffusing phases, else (0, 0)."""
     if table.get("phases", "uniform") != "diffusing":
         return 0.0, 0.0
-    return (_quantity(table, "phase_step", "angle", source, "[vibration]", math.radians(1.0)),
-            _quantity(table, "phase_interval", "time", source, "[vibration]", 0.02))
+    return (read_quantity(table, "phase_step", "angle", source, "[vibration]", math.radians(1.0)),
+            read_quantity(table, "phase_interval", "time", source, "[vibration]", 0.02))
 
 
 def _vibration(model, table: dict, source: str):
@@ -260,8 +249,8 @@ def _vibration(model, table: dict, source: str):
     phases = table.get("phases", "uniform")
     rate = None
     if phases == "diffusing":
-        step = _quantity(table, "phase_step", "angle", source, where, math.radians(1.0))
-        interval = _quantity(table, "phase_interval", "time", source, where, 0.02)
+        step = read_quantity(table, "phase_step", "angle", source, where, math.radians(1.0))
+        interval = read_quantity(table, "phase_interval", "time", source, where, 0.02)
         rate = phase_difference_rate(step, interval)
     if phases == "fixed" and env.phase is None:
         seed = table.get("phase_seed", 0)
@@ -303,7 +292,7 @@ def _requirements(tables, model, flight, source) -> list[tuple[str, float, float
             raise InputError("a requirement must be positive", source=source, where=where,
                              key="max")
         at = req.get("at", "end")
-        t = flight.duration if at == "end" else _quantity(req, "at", "time", source, where)
+        t = flight.duration if at == "end" else read_quantity(req, "at", "time", source, where)
         if not 0 < t <= flight.duration:
             raise InputError(f"requirement time must lie in (0, {flight.duration:g}] s",
                              source=source, where=where, key="at")

@@ -35,9 +35,8 @@ from pathlib import Path
 
 from covins.earth import ELLIPSOIDS
 from covins.errors import InputError
-from covins.inputfiles import builtin_files, read_toml
+from covins.inputfiles import builtin_files, read_quantity, read_toml
 from covins.profile.mission import Mission, Segment, Start
-from covins.units import UnitError, parse_quantity
 
 __all__ = ["builtin_missions", "load_mission", "mission_from_dict"]
 
@@ -58,19 +57,6 @@ def load_mission(name_or_path: str | Path) -> Mission:
     """Load a built-in mission by name, or a mission file by path."""
     data, source = read_toml(name_or_path, "missions")
     return mission_from_dict(data, source=source)
-
-
-def _quantity(table: dict, key: str, kind: str, source: str, where: str,
-              default: float | None = None) -> float:
-    if key not in table:
-        if default is None:
-            raise InputError(f"missing; expected {kind.replace('_', ' ')}", source=source,
-                             where=where, key=key)
-        return default
-    try:
-        return parse_quantity(table[key], kind)
-    except UnitError as exc:
-        raise InputError(str(exc), source=source, where=where, key=key) from None
 
 
 def _check_keys(table, allowed: set[str], source: str, where: str) -> None:
@@ -100,7 +86,7 @@ def mission_from_dict(data: dict, source: str = "<mission>") -> Mission:
     values = {}
     for key, kind in _START_KEYS.items():
         required = key in ("latitude", "longitude")
-        values[key] = _quantity(start_table, key, kind, source, "[start]",
+        values[key] = read_quantity(start_table, key, kind, source, "[start]",
                                 None if required else 0.0)
     try:
         start = Start(**values)
@@ -111,7 +97,7 @@ def mission_from_dict(data: dict, source: str = "<mission>") -> Mission:
         raise InputError("expected one or more [[segment]] tables", source=source,
                          key="segment")
     segments = [_segment(table, i, source) for i, table in enumerate(segments_data)]
-    roll_rate = _quantity(head, "turn_roll_rate", "angular_rate", source, "[mission]",
+    roll_rate = read_quantity(head, "turn_roll_rate", "angular_rate", source, "[mission]",
                           math.radians(10.0))
     try:
         return Mission(name=str(head.get("name", Path(source).stem)), start=start,
@@ -128,7 +114,7 @@ def _segment(table, index: int, source: str) -> Segment:
     if "maneuver" not in table:
         raise InputError("missing; expected one of straight, pitch, turn, sturn, roll",
                          source=source, where=where, key="maneuver")
-    values = {key: _quantity(table, key, kind, source, where, None if key == "duration" else 0.0)
+    values = {key: read_quantity(table, key, kind, source, where, None if key == "duration" else 0.0)
               for key, kind in _SEGMENT_KEYS.items()}
     cycles = table.get("cycles", 1)
     if isinstance(cycles, bool) or not isinstance(cycles, int):
