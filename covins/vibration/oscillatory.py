@@ -24,6 +24,8 @@ and (j nu I - A)^{-1} = sum_n A^n / (j nu)^{n+1}, which converges fast since
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 __all__ = ["harmonic_coefficients", "oscillatory_phi_b"]
@@ -103,8 +105,7 @@ def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a) -> np.ndarray:
                     continue
                 parts = []
                 for part in (vt[:, k].real, vt[:, k].imag):
-                    probe = type(drive)(**{**drive.__dict__,
-                                           "f_s": np.broadcast_to(part, drive.f_s.shape).copy()})
+                    probe = replace(drive, f_s=np.broadcast_to(part, drive.f_s.shape).copy())
                     parts.append(block.type.columns(probe))
                 c = parts[0] + 1j * parts[1]                                   # (N, 3, nb)
                 rows = att if block.type.target == "gyro" else vel
