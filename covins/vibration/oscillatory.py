@@ -28,7 +28,7 @@ from dataclasses import replace
 
 import numpy as np
 
-__all__ = ["harmonic_coefficients", "oscillatory_phi_b"]
+__all__ = ["harmonic_coefficients", "harmonic_step_integral", "oscillatory_phi_b"]
 
 _LINEAR_IN_F = ("gyro_g", "accel_scale_factor", "accel_misalignment")
 
@@ -61,6 +61,24 @@ def _product_coefficients(vt: np.ndarray, fbar: np.ndarray, a: int, b: int) -> n
     out[:, :K + 1] += fbar[:, a, None] * vt[b][None, :] + vt[a][None, :] * fbar[:, b, None]
     out[:, 0] = 0.0
     return out
+
+
+def harmonic_step_integral(nu, t0, h, A, phi_a, b) -> np.ndarray:
+    """int_0^h e^{A (h - s)} b e^{j nu (t0 + s)} ds for each step, complex (N, nc, m).
+
+    Closed form (j nu I - A)^{-1} (e^{j nu h} I - e^{A h}) b e^{j nu t0}, with
+    e^{A h} = ``phi_a`` and the inverse by its Neumann series
+    sum_n A^n / (j nu)^{n+1}: |A| / nu ~ 1e-4 for vibration, so four terms
+    reach 1e-12 relative.
+    """
+    jn = 1j * nu
+    rhs = np.exp(jn * h)[:, None, None] * b - (phi_a @ b.real + 1j * (phi_a @ b.imag))
+    term = rhs / jn
+    acc = term.copy()
+    for _ in range(3):
+        term = (A @ term.real + 1j * (A @ term.imag)) / jn
+        acc += term
+    return acc * np.exp(jn * t0)[:, None, None]
 
 
 def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a) -> np.ndarray:
@@ -113,15 +131,6 @@ def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a) -> np.ndarray:
                 add(k, rows, cols, sign * (drive.c_sn @ c))
     local = np.zeros((n, nc, affected.size))
     for k, bk in columns.items():
-        nu = k * w0
-        jn = 1j * nu
-        # (j nu I - A)^-1 applied to (e^{j nu h} I - e^{A h}) b_k, by the Neumann series
-        rhs = np.exp(jn * h)[:, None, None] * bk - (phi_a @ bk.real + 1j * (phi_a @ bk.imag))
-        term = rhs / jn
-        acc = term.copy()
-        for _ in range(3):                    # |A| / nu ~ 1e-4: three terms reach 1e-12
-            term = (A @ term.real + 1j * (A @ term.imag)) / jn
-            acc += term
-        local += 2 * (acc * np.exp(jn * t0)[:, None, None]).real
+        local += 2 * harmonic_step_integral(k * w0, t0, h, A, phi_a, bk).real
     extra[:, :, affected] = local
     return extra
