@@ -282,6 +282,7 @@ h2 { border-bottom: 1px solid #ccd; padding-bottom: .15em; margin-top: 1.8em; }
 .seed { color: #6a4b00; font-style: italic; margin-top: -.4em; }
 nav { background: #f4f5f8; border: 1px solid #dde; padding: .5em 1.2em; }
 nav ol { margin: .3em 0; }
+.table { overflow-x: auto; max-width: 100%; }
 table { border-collapse: collapse; margin: .4em 0 1em; font-size: .92em; }
 caption { caption-side: top; text-align: left; font-weight: bold; padding: .3em 0; }
 th, td { border: 1px solid #ccd; padding: .2em .55em; }
@@ -367,8 +368,9 @@ def _html_section(section: Section, level: int, parts: list, numbers_: _Numbers,
                     else f"<td>{html.escape(format_cell(v))}</td>"
                     for v, r in zip(row, right)) + "</tr>"
                 for row in block.rows)
-            parts.append(f"<table><caption>Table {n}: {html.escape(block.title)}</caption>"
-                         f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+            parts.append(f'<div class="table"><table><caption>Table {n}: '
+                         f"{html.escape(block.title)}</caption><thead><tr>{head}</tr></thead>"
+                         f"<tbody>{body}</tbody></table></div>")
             if block.note:
                 parts.append(f'<p class="note">{_inline(block.note)}</p>')
     parts.append("</details>" if section.folded else "</section>")
