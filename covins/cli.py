@@ -67,6 +67,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     run = run_study(study, progress=_Progress(study.name))
     with atomic_directory(args.out) as tmp:
         write_study(run, tmp)
+        if args.report:  # rendered in the staging folder: a failed report keeps the old run
+            from covins.reports.budget_report import write_budget_report
+
+            write_budget_report(run, tmp / "report")
     info = summary(run)
     if args.json:
         print(json.dumps(info, indent=2))
@@ -85,6 +89,8 @@ def _run_validation(args: argparse.Namespace) -> int:
 
     if args.set:
         raise InputError("--set is not available for validation studies", source=args.study)
+    if args.report:
+        raise InputError("--report is not available for validation studies", source=args.study)
     study = load_validation_study(args.study)
     with atomic_directory(args.out) as tmp:
         files = write_responses(study, tmp)
@@ -177,6 +183,11 @@ def _cmd_mc(args: argparse.Namespace) -> int:
     with os.fdopen(fd, "w") as fh:
         fh.write(json.dumps(summary, indent=2) + "\n")
     os.replace(tmp, out / "summary.json")
+    if args.report:
+        from covins.reports.mc_report import write_mc_report
+
+        write_mc_report(study, cov, batches, check, out / "report",
+                        kurtosis_corrected=spec.vibration == "series")
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -245,6 +256,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a study key, e.g. mission.alignment_heading=\"315 deg\"")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--report", action="store_true",
+                   help="also write the error-budget report (Markdown, PNG, one HTML file) "
+                        "into OUT/report/")
     p.set_defaults(run=_cmd_run)
 
     p = sub.add_parser("mc", help="Monte Carlo of a study, cross-checked against the covariance")
@@ -267,6 +281,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "the nonlinear navigation equations")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a study key")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--report", action="store_true",
+                   help="also write the covariance vs Monte Carlo report into OUT/report/")
     p.set_defaults(run=_cmd_mc)
 
     p = sub.add_parser("list", help="list the built-in missions, models and studies")

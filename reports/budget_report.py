@@ -26,12 +26,12 @@ from __future__ import annotations
 import numpy as np
 
 from covins.covariance.outputs import output_budget, output_sigma, resolve
-from covins.reports.document import Figure, Section, Table
+from covins.reports.document import Figure, Section, Table, write_report
 from covins.reports.sigma_figures import plot_sigma_history, plot_variance_shares, time_axis
 from covins.study import StudyResult
 from covins.units import from_si
 
-__all__ = ["budget_sections", "budget_shares"]
+__all__ = ["budget_sections", "budget_shares", "write_budget_report"]
 
 _FAMILIES = (  # (family title, test on the output), in report order
     ("horizontal position", lambda o: o.kind in ("radial", "cep") or o.scale in ("north", "east")),
@@ -67,6 +67,15 @@ def budget_sections(run: StudyResult, outputs=None, *, budget_times=None) -> lis
     if run.allocation is not None:
         sections.append(_allocation(run))
     return sections
+
+
+def write_budget_report(run: StudyResult, folder, outputs=None, *, budget_times=None):
+    """Write the error-budget report of ``run`` into ``folder`` (see write_report)."""
+    study = run.study
+    return write_report(f"Error budget: {study.name}",
+                        budget_sections(run, outputs, budget_times=budget_times), folder,
+                        subtitle=f"{study.description} (model {study.model.name}, mission "
+                                 f"{study.flight.mission.name}, study {study.source})")
 
 
 def _index(run: StudyResult, t: float) -> int:

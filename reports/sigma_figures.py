@@ -79,6 +79,7 @@ def plot_variance_shares(time_s: np.ndarray, shares: dict[str, dict[str, np.ndar
         ax.tick_params(labelsize=8)
         if k >= len(panels) - cols:
             ax.set_xlabel(label, fontsize=8)
+            ax.tick_params(labelbottom=True)     # the last panel of its column
     fig.suptitle(title)
     if groups:
         fig.legend(*axes.flat[0].get_legend_handles_labels(), loc="outside lower center",
