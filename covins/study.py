@@ -239,6 +239,8 @@ def _vibration(model, table: dict, source: str):
     if name == "none":
         return model
     from covins.vibration import load_environment, phase_difference_rate, with_vibration
+    from covins.vibration.environment import PsdEnvironment
+    from covins.vibration.random_vibration import with_random_vibration
 
     where = "[vibration]"
     try:
@@ -252,12 +254,20 @@ def _vibration(model, table: dict, source: str):
         step = read_quantity(table, "phase_step", "angle", source, where, math.radians(1.0))
         interval = read_quantity(table, "phase_interval", "time", source, where, 0.02)
         rate = phase_difference_rate(step, interval)
-    if phases == "fixed" and env.phase is None:
+    random_part = None          # a PSD environment: its tones, then its random part
+    if isinstance(env, PsdEnvironment):
+        random_part, env = env, env.tones
+    if env is not None and phases == "fixed" and env.phase is None:
         seed = table.get("phase_seed", 0)
         rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
         env = dataclasses.replace(env, phase=rng.uniform(0, 2 * math.pi, env.amplitude.shape))
     try:
-        return with_vibration(model, env, phases, rate)
+        if env is not None:
+            model = with_vibration(model, env, phases, rate)
+        if random_part is not None:
+            model = with_random_vibration(model, dataclasses.replace(random_part, tones=env),
+                                          phases)
+        return model
     except InputError as exc:
         raise InputError(exc.detail, source=source, where=where, key="phases") from None
 

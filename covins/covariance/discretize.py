@@ -153,7 +153,7 @@ def _taylor_terms(omega_a: np.ndarray) -> int:
     return k
 
 
-def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy) -> StepOperators:
+def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepOperators:
     """Phi and Qd over N steps of lengths h from F at the two Gauss points.
 
     Parameters
@@ -170,6 +170,10 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy) -> StepOperators:
         Noise spectral densities of the non-core states.
     noisy : ndarray of int
         Which non-core states have noise.
+    white : ndarray of int
+        Which non-core states are white noises entering the core (kind
+        ``white``: x_j = w_j itself, through the coupling column b_j); they
+        have no memory (phi_b[:, j] = 0, q_ss = q_cs = 0) and only a q_cc.
 
     Notes
     -----
@@ -198,6 +202,21 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy) -> StepOperators:
     series.
     The Taylor sums stop when the balanced norm of Omega_a makes the next
     term smaller than 1e-17.
+
+    A white input j (x' = F x + b_j(t) w_j, E[w_j(t) w_j(u)] = q_j delta(t - u))
+    adds the noise integral int_t^{t+h} Phi(t + h, u) b_j q_j b_j' Phi(t + h, u)' du:
+    with the coupling column b_j(s) and q_j(s) linear through their Gauss-point
+    values, and the transition from the fraction 1 - s of the step to its end
+    e^{s Omega_a} (as for the noise above), the response is
+    g_j(s) = sum_i s^i / i! Omega_a^i b_j(s), a polynomial of degree terms + 1,
+    and
+
+        q_cc = h int_0^1 q_j(s) g_j(s) g_j(s)' ds,
+
+    a polynomial of degree 2 terms + 3: exact with the same terms + 2 Gauss-Legendre
+    nodes. With F constant over the step this is the exact integral (Van Loan's
+    Qd restricted to the core; tests/test_vibration_random.py checks it against
+    a fine-step integration of the Lyapunov ODE).
     """
     h = np.asarray(h, dtype=float)
     c = (math.sqrt(3) / 12) * h**2
@@ -266,4 +285,29 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy) -> StepOperators:
     q_cs = np.zeros_like(phi_b)
     q_cs[:, :, noisy] = np.swapaxes((c_s * (wq * decay_s)[:, :, None, :]).sum(-1), 1, 2)
     q_cc = (c_s * wq[:, :, None, :]) @ np.swapaxes(c_s, -1, -2)
+    white = np.asarray(white, dtype=int)
+    if white.size:
+        q_cc[:, np.searchsorted(noisy, white)] = _white_noise_integral(
+            powers, inv_fact, b1[:, :, white], b2[:, :, white], nodes, frac,
+            wq[:, np.searchsorted(noisy, white)])
+        phi_b[:, :, white] = 0.0       # a white input has no memory
+        q_cs[:, :, white] = 0.0
+        q_ss[:, white] = 0.0
     return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, noisy)
+
+
+def _white_noise_integral(powers, inv_fact, b1, b2, nodes, frac, wq) -> np.ndarray:
+    """q_cc of white inputs through the columns b (see :func:`structured_step`).
+
+    powers (N, T+1, nc, nc): Omega_a^i; b1, b2 (N, nc, k) the columns at the
+    Gauss points; nodes, frac (M,) the quadrature nodes (fraction of the step
+    still to go) and their position between the Gauss points; wq (N, k, M) the
+    weights times h q at the nodes. Returns (N, k, nc, nc).
+    """
+    terms = powers.shape[1] - 1
+    # e^{s Omega_a} b(s) = sum_i s^i / i! (Omega_a^i b1 + frac(s) Omega_a^i (b2 - b1))
+    taylor = nodes[None, :] ** np.arange(terms + 1)[:, None] * inv_fact[:terms + 1, None]
+    g1 = np.einsum("nijc,im->ncjm", powers @ b1[:, None], taylor)         # (N, k, nc, M)
+    g2 = np.einsum("nijc,im->ncjm", powers @ (b2 - b1)[:, None], taylor)
+    g = g1 + g2 * frac
+    return (g * wq[:, :, None, :]) @ np.swapaxes(g, -1, -2)

@@ -202,6 +202,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     noise_src = np.nonzero(src_noise)[0]                  # sources that are noises
     noise_j = src_state[noise_src]                        # their states (into s)
     noise_k = np.searchsorted(noise_states, noise_j)      # their slots in q_cc
+    white_states = np.array([k - nc for k, s in enumerate(model.layout.states)
+                             if s.kind == "white" and k - nc in noise_states], dtype=int)
     own_core = np.array([min(s.index, nc - 1) for s in sources], dtype=int)
     src = (src_cc, src_cs, src_ss, src_state, noise_src, noise_j, noise_k, own_core)
     kernel = advance if compiled else advance_numpy
@@ -221,7 +223,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         m1 = model.evaluate(flight.sample(t0 + GAUSS2[0] * h))
         m2 = model.evaluate(flight.sample(t0 + GAUSS2[1] * h))
         ops = structured_step(h, m1.core, m2.core, m1.coupling, m2.coupling, m1.decay,
-                              m2.decay, m1.noise[:, nc:], m2.noise[:, nc:], noise_states)
+                              m2.decay, m1.noise[:, nc:], m2.noise[:, nc:], noise_states,
+                              white=white_states)
         if model.vibration_tones is not None:   # fixed phases: the oscillatory terms
             from covins.vibration.oscillatory import oscillatory_phi_b
 

@@ -6,7 +6,8 @@ covariance and the total is their sum (error budget by linearity):
 - an *initial* source is one state's initial value (sigma0 > 0). With a
   ground alignment it also sets the initial tilts through the alignment map T
   (x0 = T x_o), so its initial covariance is sigma0^2 t t' with t = T e_j;
-- a *noise* source is the white noise driving one random-walk or Markov state.
+- a *noise* source is the white noise driving one random-walk or Markov state,
+  or a ``white`` state (a white noise entering the core through its column).
 
 The initial tilts themselves are not sources when the model is aligned.
 """
@@ -56,7 +57,7 @@ def model_sources(model: ErrorModel, tilts_are_sources: bool) -> tuple[Source, .
         if state.sigma0 > 0 and (tilts_are_sources or not is_tilt):
             out.append(Source(f"{state.name} initial", state.name, "initial",
                               group_of[state.name], k))
-        if state.kind == "random_walk" and state.noise > 0 or \
+        if state.kind in ("random_walk", "white") and state.noise > 0 or \
                 state.kind == "markov" and state.sigma0 > 0:
             out.append(Source(f"{state.name} noise", state.name, "noise",
                               group_of[state.name], k))

@@ -152,6 +152,9 @@ BLOCK_TYPES: dict[str, BlockType] = {t.name: t for t in (
     BlockType("vibration", "gyro", ("x", "y", "z"), "rad/s", "deg/hr", "constant", _constant,
               "rectified vibration drift D r of the anisoelastic gyro terms "
               "(covins.vibration: random or diffusing phases)"),
+    BlockType("random_vibration", "gyro", ("x", "y", "z"), "rad/s", "deg/hr", "white",
+              _constant, "fluctuation D (v_a v_b - R_ab) of the anisoelastic terms under "
+              "random (PSD) vibration: white noise (covins.vibration.random_vibration)"),
     BlockType("baro", "baro", ("surface", "scale_factor"), "", "", "markov", None,
               "barometric altimeter: constant-pressure-surface error (Markov, m) and "
               "scale factor (random constant)"),

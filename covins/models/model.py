@@ -75,7 +75,9 @@ class ModelMatrices:
     decay : ndarray (N, n_s)
         Diagonal of F_ss (<= 0).
     noise : ndarray (N, n)
-        Spectral densities q (diagonal of Q, G = I), SI units^2 / s.
+        Spectral densities q (diagonal of Q, G = I), SI units^2 / s; for a
+        ``white`` state its intensity, the noise entering the core through its
+        coupling column (G = that column).
     """
 
     layout: StateLayout
@@ -213,7 +215,7 @@ class ErrorModel:
                     coupling[:, 9, cols] = -self.baro.k3 * dh_b
         speed = drive.ground_speed
         for k, state in enumerate(layout.states):
-            if state.kind == "random_walk":
+            if state.kind in ("random_walk", "white"):
                 noise[:, k] = state.noise
             elif state.kind == "markov":
                 rate = speed / state.distance if state.distance else \

@@ -16,8 +16,10 @@ from covins.errors import InputError
 __all__ = ["STATE_KINDS", "ErrorState", "StateLayout"]
 
 #: constant: x' = 0;  random_walk: x' = w;  markov: x' = -x / tau + w, with
-#: tau = d / v (a correlation distance d over the ground speed v) or a fixed time.
-STATE_KINDS = ("constant", "random_walk", "markov", "dynamic")
+#: tau = d / v (a correlation distance d over the ground speed v) or a fixed time;
+#: white: x = w itself, a white noise of intensity ``noise`` entering the core
+#: through the state's coupling column (no memory, no variance of its own).
+STATE_KINDS = ("constant", "random_walk", "markov", "dynamic", "white")
 
 
 @dataclass(frozen=True)
@@ -36,7 +38,8 @@ class ErrorState:
     kind : str
         One of :data:`STATE_KINDS`; ``dynamic`` for the navigation core.
     noise : float
-        White-noise spectral density of a random walk, SI units^2 / s.
+        White-noise spectral density of a random walk, SI units^2 / s; for a
+        ``white`` state the intensity q of E[x(t) x(s)] = q delta(t - s), SI units^2 s.
     distance : float
         Correlation distance of a Markov state over ground, m (0: not used).
     time_constant : float
@@ -66,6 +69,9 @@ class ErrorState:
                              "or a correlation time", key=self.name)
         if self.kind == "constant" and self.noise:
             raise InputError("a constant state has no driving noise", key=self.name)
+        if self.kind == "white" and self.sigma0:
+            raise InputError("a white-noise state has no initial value (sigma must be 0)",
+                             key=self.name)
 
 
 @dataclass(frozen=True)
