@@ -21,6 +21,9 @@ A study file (TOML) or a built-in study (``c130a-total``)::
 
     [vibration]
     model = "none"
+    method = "exact"                # or "integrated-effect" (the seed's; then also
+    injection_interval = "2 s"      #   these two, see covins.vibration.integrated_effect)
+    seed_factor = true              # its code's 1/2 (false: Eq. 34 as printed)
 
     [propagation]
     max_step = "5 s"
@@ -52,7 +55,8 @@ _KEYS = {
     "study": {"name", "description", "model", "mission", "outputs", "step", "at", "budget_at"},
     "sources": {"scale", "off", "only"},
     "mission": {"alignment_heading", "alignment"},
-    "vibration": {"model", "phases", "phase_step", "phase_interval", "phase_seed"},
+    "vibration": {"model", "phases", "phase_step", "phase_interval", "phase_seed", "method",
+                  "injection_interval", "seed_factor"},
     "propagation": {"max_step", "max_angle"},
     "requirement": None,
     "allocation": {"objective", "fixed", "bounds", "weights", "costs"},
@@ -233,11 +237,51 @@ def _wander(table: dict, source: str) -> tuple[float, float]:
             read_quantity(table, "phase_interval", "time", source, "[vibration]", 0.02))
 
 
+def _integrated_effect(model, table: dict, source: str):
+    """``method = "integrated-effect"``: the seed's injections every ``injection_interval``
+    as their equivalent drift (covins.vibration.integrated_effect); with diffusing
+    phases every phase steps by ``phase_step`` once per injection, as in its code."""
+    from covins.vibration import ToneEnvironment, load_environment
+    from covins.vibration.integrated_effect import with_integrated_effect
+
+    where = "[vibration]"
+    if table["method"] != "integrated-effect":
+        raise InputError(f'expected "exact" or "integrated-effect", got {table["method"]!r}',
+                         source=source, where=where, key="method")
+    try:
+        env = load_environment(table["model"])
+    except InputError as exc:
+        raise InputError(f"cannot load vibration environment: {exc}", source=source,
+                         where=where, key="model") from None
+    if not isinstance(env, ToneEnvironment):
+        raise InputError("the integrated-effect method needs a tone environment", source=source,
+                         where=where, key="model")
+    interval = read_quantity(table, "injection_interval", "time", source, where, 2.0)
+    seed_factor = table.get("seed_factor", True)
+    if not isinstance(seed_factor, bool):
+        raise InputError(f"expected true or false, got {seed_factor!r}", source=source,
+                         where=where, key="seed_factor")
+    phases = table.get("phases", "uniform")
+    step = 0.0
+    if phases == "diffusing":
+        step = read_quantity(table, "phase_step", "angle", source, where, math.radians(1.0))
+    if phases == "fixed" and env.phase is None:
+        rng = np.random.default_rng(np.random.SeedSequence(int(table.get("phase_seed", 0))))
+        env = dataclasses.replace(env, phase=rng.uniform(0, 2 * math.pi, env.amplitude.shape))
+    try:
+        return with_integrated_effect(model, env, interval, phases, step, seed_factor)
+    except InputError as exc:
+        raise InputError(exc.detail, source=source, where=where,
+                         key=exc.key or "phases") from None
+
+
 def _vibration(model, table: dict, source: str):
     """Add the study's vibration environment to the model (covins.vibration)."""
     name = table.get("model", "none")
     if name == "none":
         return model
+    if table.get("method", "exact") != "exact":
+        return _integrated_effect(model, table, source)
     from covins.vibration import load_environment, phase_difference_rate, with_vibration
     from covins.vibration.environment import PsdEnvironment
     from covins.vibration.random_vibration import with_random_vibration
