@@ -1,0 +1,147 @@
+"""Fixed-phase vibration against a brute-force reference (issue 5, "What it must show").
+
+Reference (tests/_bruteforce.py, independent of the propagator): the Lyapunov
+ODE P' = F P + P F' + Q with F evaluated, at every RK4 sub-step of
+1 / (800 x 51 Hz) = 1/40800 s, from the total specific force fbar + v(t)
+(the tones of the C-130A environment at fixed phases) instead of the
+propagator's rectified constant plus per-step closed forms. RK4 at this step
+is converged to ~2e-7 on the smallest output (the east tilt at rest; its
+error falls as h^5: 5e-6 at 400 steps per period, 1.7e-7 at 800).
+
+What it shows (measured, see docs/vibration.md):
+
+- at rest (vibration-15min, fixed phases) with the vibration in the sensor
+  error columns (g and g^2 gyro terms, accelerometer scale factor and
+  misalignment), which is what the exact method carries, every output sigma
+  agrees to better than 1e-6;
+- the vibration in the core's f_n x tilt coupling, which the method leaves
+  out, changes the sigmas by up to 4e-3 (velocities, positions: a rectified
+  "sculling" velocity drift, v_n x the 51 Hz tilt oscillation, plus the
+  vertical channel at rest); strict xfail until the method carries it;
+- inside a coordinated turn the per-step closed form holds the tone
+  coefficients b_k at the middle of the step: the coefficients rotate with
+  C_s^n, and the mismatch between steps adds up coherently (steps are whole
+  periods), 1e-2 relative; strict xfail until the method uses the end values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _bruteforce import bruteforce_covariance, phase_averaged_bruteforce
+from covins.covariance.outputs import output_sigma
+from covins.covariance.propagate import propagate
+from covins.models import Alignment, load_model
+from covins.profile import Start, fly, load_mission
+from covins.study import load_study
+from covins.vibration import load_environment
+
+PER_PERIOD = 800          # RK4 steps per 51 Hz period: 40.8 kHz
+TOLERANCE = 1e-6
+
+
+def worst_relative(study_outputs, ours, reference) -> dict[str, float]:
+    """max over output times of |sigma - sigma_ref| / sigma_ref, per study output."""
+    out = {}
+    for name in study_outputs:
+        a, b = output_sigma(ours, name), output_sigma(reference, name)
+        out[name] = float(np.max(np.abs(a - b) / b))
+    return out
+
+
+def rest_case():
+    study = load_study("vibration-15min", ['vibration.phases="fixed"'])
+    return study.outputs, study.model, study.flight
+
+
+def turn_case(full_model: bool):
+    """The C-130A's "Turn right to 180" (segment 7: 90 deg at 0.5 g, then straight)
+    flown from the mission's own state at its start, 21770.5 s: same sources
+    as c130a-vibration (fixed phases), or the whole sign3 model; errors start
+    from the model's sigmas (alignment none)."""
+    c130 = load_mission("c130a")
+    at = fly(c130).sample(np.array([21770.5]))
+    start = Start(float(at.lat[0]), float(at.lon[0]), float(at.alt[0]), float(at.yaw[0]),
+                  float(at.speed[0]), float(at.pitch[0]))
+    mission = dataclasses.replace(c130, start=start,
+                                  segments=(dataclasses.replace(c130.segments[6], duration=60.0),))
+    study = load_study("c130a-vibration", ['vibration.phases="fixed"'])
+    model = study.model
+    if full_model:
+        model = dataclasses.replace(load_model("sign3"), vibration_dc=model.vibration_dc,
+                                    vibration_tones=model.vibration_tones)
+    return study.outputs, dataclasses.replace(model, alignment=Alignment("none")), fly(mission)
+
+
+def compare(case, duration: float, core_vibration: bool, max_step: float = 5.0):
+    outputs, model, flight = case
+    times = np.arange(1.0, duration + 0.5, 1.0)
+    reference = bruteforce_covariance(model, flight, times, per_period=PER_PERIOD,
+                                      core_vibration=core_vibration)
+    ours = propagate(model, flight, times, max_step=max_step, budget=False)
+    return worst_relative(outputs, ours, reference)
+
+
+def test_fixed_phases_at_rest_match_the_bruteforce_lyapunov_ode_short():
+    """5 s of vibration-15min (fixed phases): every output sigma within 1e-6 of RK4
+    on the Lyapunov ODE at 40.8 kHz, vibration in the sensor error columns
+    (measured worst 2e-7, the east tilt, where RK4 itself is at 2e-7)."""
+    rel = compare(rest_case(), 5.0, core_vibration=False)
+    assert max(rel.values()) < TOLERANCE, rel
+
+
+@pytest.mark.slow
+def test_fixed_phases_at_rest_match_the_bruteforce_lyapunov_ode_60s():
+    """60 s of vibration-15min, as above (measured worst 2e-7)."""
+    rel = compare(rest_case(), 60.0, core_vibration=False)
+    assert max(rel.values()) < TOLERANCE, rel
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the method leaves out the vibration in the core's "
+                   "f_n x tilt coupling (measured up to 4e-3 in velocity and position)")
+def test_fixed_phases_at_rest_match_the_bruteforce_with_the_full_specific_force():
+    """60 s at rest with F from the full specific force, also in f_n x tilt."""
+    rel = compare(rest_case(), 60.0, core_vibration=True)
+    assert max(rel.values()) < TOLERANCE, rel
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="inside a turn the tone coefficients are held at "
+                   "mid-step (measured 1e-2 relative)")
+@pytest.mark.parametrize("full_model", [False, True], ids=["study-sources", "sign3"])
+def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce(full_model):
+    """60 s inside the C-130A's turn to 180, vibration in the sensor columns."""
+    rel = compare(turn_case(full_model), 60.0, core_vibration=False)
+    assert max(rel.values()) < TOLERANCE, rel
+
+
+def one_tone_environment():
+    env = load_environment("c130a")
+    return dataclasses.replace(env, frequency=env.frequency[:1], amplitude=env.amplitude[:, :1],
+                               phase=np.zeros((3, 1)))
+
+
+def test_phase_grid_average_is_exact_for_one_tone_per_axis():
+    """Averaging over 3 and over 4 equally spaced phases per axis gives the same
+    covariance (both exact: P is a trigonometric polynomial of degree <= 2 in
+    each phase; phase_averaged_bruteforce), while single phase draws differ
+    from it by far more (so the check can fail)."""
+    _, model, flight = rest_case()
+    env = one_tone_environment()
+    times = np.array([0.1, 0.2])
+    kw = dict(per_period=100)
+    three = phase_averaged_bruteforce(model, flight, times, env, points=3, **kw)
+    four = phase_averaged_bruteforce(model, flight, times, env, points=4, **kw)
+    one = bruteforce_covariance(model, flight, times, env, np.full((3, 1), 0.3),
+                                core_vibration=False, **kw)
+    var3, var4, var1 = (np.diagonal(r.core_cov, axis1=1, axis2=2)[:, 6:9]
+                        for r in (three, four, one))
+    assert np.max(np.abs(var3 - var4) / var4) < 1e-10
+    assert np.max(np.abs(var1 - var4) / var4) > 1e-2
