@@ -81,21 +81,25 @@ __all__ = ["quadrature", "zero_lag_covariance", "product_intensity", "product_va
            "tone_cross_intensity", "pair_intensities", "linear_term_jitter",
            "with_random_vibration", "random_walk_deg_per_root_hour"]
 
-_NODES = 8
+_NODES = 12
 
 
 def quadrature(env: PsdEnvironment, nodes: int = _NODES) -> tuple[np.ndarray, np.ndarray]:
     """Frequencies (Hz) and weights integrating over the environment's tables.
 
-    Gauss-Legendre with ``nodes`` points on each interval between consecutive
-    breakpoints of all tables: exact for products of two piecewise-linear
-    densities (degree 2 per interval) and, for tabulated coherences and
-    phases, accurate to rounding for any reasonable table.
+    On each interval [a, b] between consecutive breakpoints of all tables,
+    Gauss-Legendre with ``nodes`` points in u after f = a + (b - a)(3 u^2 - 2 u^3):
+    the substitution's zero slope at both ends makes sqrt(G_aa G_bb) (in R_ab,
+    a square root of a density that vanishes at a table end) smooth in u, and
+    products of two piecewise-linear densities (degree 2 in f, 8 in u) stay
+    exact.
     """
     x, w = np.polynomial.legendre.leggauss(nodes)
+    u, w = 0.5 * (x + 1), 0.5 * w
     edges = env.breakpoints()
     lo, width = edges[:-1, None], np.diff(edges)[:, None]
-    return (lo + 0.5 * width * (x + 1)).ravel(), (0.5 * width * w).ravel()
+    return ((lo + width * (3 * u**2 - 2 * u**3)).ravel(),
+            (width * 6 * u * (1 - u) * w).ravel())
 
 
 def zero_lag_covariance(env: PsdEnvironment) -> np.ndarray:
