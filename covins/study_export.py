@@ -31,6 +31,7 @@ def summary(run: StudyResult) -> dict:
         "what_if": run.what_if,
         "allocation": run.allocation,
         "vibration_drift_dph": _vibration_drift(run.study.model),
+        "vibration_random_walk_dprh": _vibration_random_walk(run.study.model),
         "elapsed_s": float(result.elapsed_s),
         "internal_steps": int(result.steps),
     }
@@ -40,6 +41,13 @@ def _vibration_drift(model) -> dict:
     from covins.vibration.rectification import drift_deg_per_hour
 
     return {k: float(v) for k, v in drift_deg_per_hour(model).items()}
+
+
+def _vibration_random_walk(model) -> dict:
+    """Random (PSD) vibration: the white drift per gyro as a random walk, deg/sqrt(hr)."""
+    from covins.vibration.random_vibration import random_walk_deg_per_root_hour
+
+    return {k: float(v) for k, v in random_walk_deg_per_root_hour(model).items()}
 
 
 def write_study(run: StudyResult, folder: Path) -> list[Path]:

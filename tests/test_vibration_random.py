@@ -336,7 +336,9 @@ def test_study_runs_with_the_c130a_psd(tmp_path):
     east = math.sqrt(result.core_cov[0, 0, 0]) * radius * math.cos(lat) / ft
     assert summary["outputs"]["north_ft"] == pytest.approx(north, rel=1e-5)
     assert summary["outputs"]["east_ft"] == pytest.approx(east, rel=1e-5)
-    walk = random_walk_deg_per_root_hour(model)
+    assert summary["vibration_drift_dph"] == {"x gyro": 0.0, "y gyro": 0.0, "z gyro": 0.0}
+    walk = summary["vibration_random_walk_dprh"]
+    assert walk == pytest.approx(random_walk_deg_per_root_hour(model), rel=1e-12)
     assert walk["z gyro"] == pytest.approx(
         math.degrees(math.sqrt(model.layout.state("gyro_g2.z").sigma0 ** 2 * closed[2])) * 60,
         rel=2e-6)

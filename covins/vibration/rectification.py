@@ -150,7 +150,10 @@ def drift_deg_per_hour(model: ErrorModel) -> dict[str, float]:
     """Sigma of the rectified vibration drift per gyro, deg/hr.
 
     Random or diffusing phases: the vibration states' sigmas,
-    sigma_D sqrt(E[r^2]); fixed phases: sigma_D |r| (the drift is D r).
+    sigma_D sqrt(E[r^2]); fixed phases: sigma_D |r| (the drift is D r);
+    random vibration from a PSD alone: sigma_D |R_ab(0)|, its mean (zero for
+    incoherent axes; the white fluctuation is reported by
+    covins.vibration.random_vibration.random_walk_deg_per_root_hour).
     Empty without vibration.
     """
     to_dph = 180 / math.pi * 3600
@@ -159,7 +162,7 @@ def drift_deg_per_hour(model: ErrorModel) -> dict[str, float]:
         if b.name == "vibration":
             for s in b.states:
                 out[f"{s.name.split('.')[1]} gyro"] = s.sigma0 * to_dph
-    if not out and any(model.vibration_dc):
+    if not out and (any(model.vibration_dc) or "random_vibration" in model.layout):
         for k, axis in enumerate("xyz"):
             sigma = model.layout.state(f"gyro_g2.{axis}").sigma0
             out[f"{axis} gyro"] = sigma * abs(model.vibration_dc[k]) * to_dph
