@@ -37,8 +37,8 @@ from covins.profile import Mission, Segment, Start, fly
 from covins.study import load_study
 from covins.vibration import ToneEnvironment
 from covins.vibration.integrated_effect import (SEED_TABLE_11, equivalent_time_constant,
-                                                interval_effect, seed_method_comparison,
-                                                with_integrated_effect)
+                                                injection_lag_factor, interval_effect,
+                                                seed_method_comparison, with_integrated_effect)
 from covins.vibration.rectification import PAIRS
 
 FT = 0.3048
@@ -159,6 +159,32 @@ def test_the_interval_sets_how_much_the_phase_steps_average_away(interval):
     assert ratio < 1 - 1e-3 if interval < 20 else ratio < 1
 
 
+@pytest.mark.parametrize("interval", [2.0, 6.0, 20.0])
+def test_the_seeds_attitude_only_injection_lags_by_the_short_time_factor(interval):
+    """What the equivalent drift leaves out: the seed adds T u to the tilts at
+    the end of each interval (x_k = exp(A T) x_(k-1) + T b, at rest, the Z gyro
+    alone) instead of integrating u through the dynamics (integral_0^t
+    exp(A s) ds b). Their horizontal position ratio at 60 s against
+    (1 - 1/N)(1 - 1/(2N)); tolerance 1e-3, the Schuler and earth-rate terms
+    the factor neglects (as in the test above)."""
+    t = 60.0
+    model, flight = at_rest(t)
+    drive = model.drive(flight.sample(np.array([0.0])))
+    A = model.evaluate(drive).core[0]
+    nc = A.shape[0]
+    b = np.zeros(nc)
+    b[6:9] = -drive.c_sn[0][:, 2]
+    step = expm(A * interval)
+    seed = np.zeros(nc)
+    for _ in range(int(round(t / interval))):
+        seed = step @ seed + interval * b
+    big = np.zeros((2 * nc, 2 * nc))
+    big[:nc, :nc], big[:nc, nc:] = A * t, np.eye(nc) * t
+    continuous = expm(big)[:nc, nc:] @ b
+    ratio = np.hypot(*seed[:2]) / np.hypot(*continuous[:2])
+    assert ratio == pytest.approx(injection_lag_factor(t, interval), abs=1e-3)
+
+
 def radial_ft(overrides) -> float:
     study = load_study("vibration-15min", overrides)
     result = propagate(study.model, study.flight, study.times[-1:], budget=False)
@@ -238,3 +264,19 @@ def test_seed_method_comparison_keeps_the_published_numbers_apart():
     printed = out["integrated effect (Eq. 34 as printed, no 1/2), T = 2 s, constant phases"]
     assert seed / out["exact, uniform phases"] == pytest.approx(1.0, abs=2e-3)
     assert printed / seed == pytest.approx(2.0, rel=1e-12)
+
+
+def test_coherent_in_phase_axes_give_the_summed_products():
+    """A single sinusoid along one direction has in-phase axis components, so
+    each pair rectifies to D sum_i A_ai A_bi / 2 with no phase averaging: the
+    15-minute radial sigma over that with independent uniform phases is, gyro
+    by gyro, sum_i c_i / 2 over sqrt(sum_i c_i^2 / 8). One tone per axis
+    makes it sqrt(2) for every gyro, hence for the radial sigma; the oscillatory
+    terms differ between the two (2e-3, as above)."""
+    from covins.vibration.integrated_effect import _coherent_radial_ft, _radial_ft
+    from covins.vibration.rectification import with_vibration
+
+    env = one_tone([0.3, 0.6, 1.8])
+    bare = load_study("vibration-15min", ['vibration.model="none"']).model
+    independent = _radial_ft([], with_vibration(bare, env, "uniform"))
+    assert _coherent_radial_ft(env, 900.0) / independent == pytest.approx(math.sqrt(2), rel=2e-3)

@@ -67,7 +67,8 @@ from covins.vibration.environment import ToneEnvironment
 from covins.vibration.rectification import mean_products, mean_square_products, rectified_products
 
 __all__ = ["SEED_TABLE_11", "interval_effect", "injection_correlation",
-           "equivalent_time_constant", "with_integrated_effect", "seed_method_comparison"]
+           "equivalent_time_constant", "injection_lag_factor", "with_integrated_effect",
+           "seed_method_comparison"]
 
 #: The seed's Table 11: 15-minute RSS position error at rest, ft (20 runs each).
 SEED_TABLE_11 = {
@@ -137,6 +138,23 @@ def equivalent_time_constant(interval: float, phase_step: float) -> float:
     if phase_step < 0:
         raise InputError("the phase step must be >= 0", key="phase_step")
     return math.inf if phase_step == 0 else interval / phase_step**2
+
+
+def injection_lag_factor(duration: float, interval: float) -> float:
+    """(1 - 1/N)(1 - 1/(2N)), N = duration / interval: the seed's attitude-only
+    injection against the same constant drift through the dynamics, for a
+    position sigma at ``duration`` much shorter than the Schuler period.
+
+    A tilt increment e at time s gives the position error g e (t - s)^2 / 2
+    (t << 84 min); the seed adds T u at the end of each interval, kT, so the
+    position is g u T sum_{k=1}^{N} (t - kT)^2 / 2 = g u T^3 (N - 1) N (2N - 1) / 12
+    against g u t^3 / 6 for the drift u applied continuously.
+    """
+    n = duration / interval
+    if not (interval > 0 and n >= 1):
+        raise InputError(f"need 0 < interval <= duration (got {interval!r} s, {duration!r} s)",
+                         key="injection_interval")
+    return (1 - 1 / n) * (1 - 1 / (2 * n))
 
 
 def with_integrated_effect(model: ErrorModel, env: ToneEnvironment, interval: float,
@@ -215,17 +233,31 @@ def with_integrated_effect(model: ErrorModel, env: ToneEnvironment, interval: fl
                                vibration_dc=tuple(float(x) for x in scale * rbar))
 
 
-def _radial_ft(overrides: list[str]) -> float:
-    """RSS horizontal position sigma of ``vibration-15min`` at its end, ft."""
+def _radial_ft(overrides: list[str], model=None, at: float | None = None) -> float:
+    """RSS horizontal position sigma of ``vibration-15min`` at its end (or ``at``), ft;
+    ``model`` replaces the study's."""
     from covins.covariance.outputs import output_sigma
     from covins.covariance.propagate import propagate
     from covins.study import load_study
     from covins.units import from_si
 
     study = load_study("vibration-15min", overrides)
-    result = propagate(study.model, study.flight, study.times[-1:], max_step=study.max_step,
-                       max_angle=study.max_angle, budget=False)
+    times = study.times[-1:] if at is None else np.array([at])
+    result = propagate(study.model if model is None else model, study.flight, times,
+                       max_step=study.max_step, max_angle=study.max_angle, budget=False)
     return float(from_si(output_sigma(result, "radial_ft"), "ft")[-1])
+
+
+def _coherent_radial_ft(env: ToneEnvironment, at: float) -> float:
+    """Exact, every pair of axes fully coherent and in phase: the geometry of a single
+    sinusoid along one direction (Fontana's), whose rectified drift is D sum_i A B / 2."""
+    from covins.study import load_study
+    from covins.vibration.rectification import with_vibration
+
+    bare = load_study("vibration-15min", ['vibration.model="none"']).model
+    coherent = dataclasses.replace(env, phase=None, coherence=(1.0, 1.0, 1.0),
+                                   relative_phase=(0.0, 0.0, 0.0))
+    return _radial_ft([], with_vibration(bare, coherent, "uniform"), at)
 
 
 def seed_method_comparison(environment: str | None = None, injection_interval: str = "2 s",
@@ -239,7 +271,9 @@ def seed_method_comparison(environment: str | None = None, injection_interval: s
     seed's sinusoidal-series rate); the integrated effect at
     ``injection_interval`` with the code's factor 1/2 and with Eq. 34 as
     printed, each with constant random phases and with the code's phase step
-    per injection; and the seed's Table 11, labelled as published.
+    per injection; the exact result with every pair of axes coherent and in
+    phase (a single sinusoid along one direction, Fontana's geometry) at 10
+    and 15 minutes; and the seed's Table 11, labelled as published.
 
     Parameters
     ----------
@@ -272,6 +306,9 @@ def seed_method_comparison(environment: str | None = None, injection_interval: s
             _radial_ft(ie + key)
         out[f"integrated effect ({label}), T = {injection_interval}, phase step "
             f"{phase_step} per injection"] = _radial_ft(ie + key + walk)
+    for minutes in (10, 15):
+        out[f"exact, coherent in-phase axes (Fontana's single sinusoid), {minutes} min"] = \
+            _coherent_radial_ft(env, 60.0 * minutes)
     out.update(SEED_TABLE_11)
     return out
 
