@@ -23,6 +23,8 @@ horizontal (radial) variance.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from covins.covariance.outputs import output_budget, output_sigma, resolve
@@ -75,7 +77,8 @@ def write_budget_report(run: StudyResult, folder, outputs=None, *, budget_times=
     return write_report(f"Error budget: {study.name}",
                         budget_sections(run, outputs, budget_times=budget_times), folder,
                         subtitle=f"{study.description} (model {study.model.name}, mission "
-                                 f"{study.flight.mission.name}, study {study.source})")
+                                 f"{study.flight.mission.name}, study file "
+                                 f"{Path(study.source).name})")
 
 
 def _index(run: StudyResult, t: float) -> int:
@@ -101,16 +104,16 @@ def _summary(run: StudyResult, names) -> Section:
     groups = list(dict.fromkeys(run.groups.values()))
     text = (f"Study **{study.name}**: {study.description or 'no description'}. Model "
             f"**{study.model.name}** ({study.model.layout.size} states), mission "
-            f"**{study.flight.mission.name}** ({_when(float(result.time[-1]))}), "
+            f"**{study.flight.mission.name}**, {_when(float(result.time[-1]))} long; "
             f"{len(run.budget)} independent error sources in {len(groups)} groups. "
             f"All values are 1 sigma unless named CEP; the error budget is taken at "
             f"{_when(run.budget_time)}.")
     final = run.final
     at = _index(run, run.budget_time)
-    columns = ["output", "quantity", "unit", f"at the end ({_when(float(result.time[-1]))})"]
+    columns = ["output", "quantity", "unit", f"at the end, {_when(float(result.time[-1]))}"]
     same = at == len(result.time) - 1
     if not same:
-        columns.append(f"at the budget time ({_when(run.budget_time)})")
+        columns.append(f"at the budget time, {_when(run.budget_time)}")
     rows = []
     for name in names:
         row = [name, _describe(run, name), run.units[name], final[name]]

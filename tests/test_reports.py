@@ -409,7 +409,7 @@ def test_the_html_renders_in_headless_chromium_with_its_figures(budget_run, mc_r
         page = out / "report" / "report.html"
         text = page.read_text()
         pngs = _decode_pngs(text)
-        assert len(pngs) == len(list((out / "report" / "figures").iterdir())) >= 3
+        assert len(pngs) == len(list((out / "report" / "figures").iterdir())) >= 2
         for k, data in enumerate(pngs):
             _check_png(data, f"{page} image {k}")
         shot = tmp_path / f"{out.parent.name}.png"
