@@ -197,6 +197,21 @@ def _cmd_mc(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    """A whole study report: the seed's chapter IV (``c130a``)."""
+    from covins.reports.c130a_study import Sizing, StudyProgress, run_c130a_study, \
+        write_c130a_study
+
+    sizing = Sizing(runs=args.runs, seed=args.seed)
+    progress = StudyProgress()
+    study = run_c130a_study(sizing, progress)
+    folder = write_c130a_study(study, args.out, progress)
+    print(f"c130a study: report.md, report.html, figures/, summary.json -> {folder} "
+          f"({sum(study.elapsed_s.values()):.0f} s of computing, {args.runs} runs per "
+          "Monte Carlo)")
+    return 0
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     from covins.inputfiles import builtin_files, read_toml
     from covins.models import load_model
@@ -284,6 +299,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", action="store_true",
                    help="also write the covariance vs Monte Carlo report into OUT/report/")
     p.set_defaults(run=_cmd_mc)
+
+    p = sub.add_parser("study", help="a whole study as one report: c130a, the seed's chapter IV")
+    p.add_argument("name", choices=("c130a",), help="the study report to build")
+    p.add_argument("--out", default="results/c130a-study",
+                   help="output folder, replaced whole (default results/c130a-study)")
+    p.add_argument("--runs", type=int, default=100,
+                   help="runs of each Monte Carlo (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.set_defaults(run=_cmd_study)
 
     p = sub.add_parser("list", help="list the built-in missions, models and studies")
     p.add_argument("--json", action="store_true", help="print as JSON")
