@@ -39,7 +39,9 @@ once per injection; the phase difference of a pair then gains variance
 2 step^2 per interval and E[cos d_k cos d_m] = exp(-|k - m| step^2) / 2: the
 drift is a first-order Markov sequence with correlation exp(-step^2) per
 interval, which a Markov state of time constant T / step^2 matches at every
-lag kT. Both are carried here as the ``vibration`` states of the model, the
+lag kT (for small steps also in white-noise intensity; the held sequence's is
+(step^2 / 2) coth(step^2 / 2) times the Markov state's: 1 + 8e-9 at 1 deg, 1.08
+at 1 rad). Both are carried here as the ``vibration`` states of the model, the
 equivalent drift of the injections, through the existing propagator.
 
 What is left out, and why it is small: (1) the seed injects into the attitude
