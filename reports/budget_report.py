@@ -358,11 +358,16 @@ def _allocation(run: StudyResult) -> Section:
     if alloc.get("conservative_cep"):
         text += " A CEP requirement was imposed through its circular bound (conservative)."
     factors = sorted(alloc["scale"].items(), key=lambda kv: kv[1])
+    bounds = run.study.allocation.get("bounds")
+    bounds = (f"[{float(bounds[0]):g}, {float(bounds[1]):g}]" if bounds
+              else "the default [allocation] bounds")
     return Section("Allocation", [
         text,
         Table("Requirements", ["output", "at", "limit", "now", "with the allocation", "unit",
                                "met"], rows),
         Table("Allowed factor on each source's sigma", ["source", "group", "factor"],
               [[s, run.groups[s], f] for s, f in factors],
-              note="Sorted from the tightest to the most relaxed."),
+              note=f"Sorted from the tightest to the most relaxed. The factors are held "
+                   f"within {bounds}: a source at the upper bound does not limit the "
+                   "requirements."),
     ])

@@ -287,7 +287,7 @@ table { border-collapse: collapse; margin: .4em 0 1em; font-size: .92em; }
 caption { caption-side: top; text-align: left; font-weight: bold; padding: .3em 0; }
 th, td { border: 1px solid #ccd; padding: .2em .55em; }
 th { background: #eef0f5; }
-td.num { text-align: right; font-variant-numeric: tabular-nums; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 tbody tr:nth-child(even) { background: #fafbfc; }
 .note { color: #555; font-size: .9em; margin-top: -.6em; }
 figure { margin: 1em 0; }
