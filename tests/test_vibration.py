@@ -92,10 +92,12 @@ def test_fixed_phases_give_a_constant_drift_and_the_schuler_growth():
 
 
 def test_uniform_phases_give_the_phase_averaged_variance():
-    """Rectified parts: uniform / fixed variance = E[r^2] / r^2 exactly."""
+    """Rectified parts: uniform / fixed variance = E[r^2] / r^2 exactly (the
+    oscillatory terms off on both sides; with them, tests/test_vibration_random_phase.py)."""
     fixed, env = _one_tone_model("fixed")
     fixed = dataclasses.replace(fixed, vibration_tones=None)
     uniform, _ = _one_tone_model("uniform")
+    uniform = dataclasses.replace(uniform, vibration_random=None)
     flight = _rest(1500.0)
     times = np.arange(100.0, 1501.0, 100.0)
     a = propagate(fixed, flight, times).state_var[:, 0]
@@ -126,9 +128,14 @@ def test_vibration_is_a_source_group_in_budgets(tmp_path, capsys):
     expected = sigma_d * np.sqrt(mean_square_products(env)) * 180 / math.pi * 3600
     got = [summary["vibration_drift_dph"][f"{a} gyro"] for a in "xyz"]
     assert np.allclose(got, expected, rtol=1e-12)
-    # at rest the static g^2 products vanish: vibration is all there is
-    assert summary["group_budget"]["vibration"]["radial_ft"] == pytest.approx(
-        summary["outputs"]["radial_ft"], rel=1e-9)
+    # at rest the static g^2 products vanish: the rectified drift (group
+    # "vibration") and the oscillatory terms, which multiply D and so stay with
+    # its group, are all there is; the oscillatory share is ~1e-6 after 15 min
+    groups = summary["group_budget"]
+    vib, osc = groups["vibration"]["radial_ft"], groups["gyro g^2-sensitivity"]["radial_ft"]
+    total = summary["outputs"]["radial_ft"]
+    assert vib**2 + osc**2 == pytest.approx(total**2, rel=1e-9)
+    assert 0 < osc**2 < 1e-4 * total**2
 
 
 @pytest.mark.parametrize("phases", ["fixed", "uniform", "diffusing"])
@@ -192,6 +199,7 @@ def test_coherent_axes_keep_the_mean_rectified_drift_correlated_with_d():
     env = ToneEnvironment("xz", np.array([51.0]), np.array([[0.3], [0.0], [1.2]]),
                           coherence=(0.0, 1.0, 0.0), relative_phase=(0.0, 0.0, 0.0))
     coherent = with_vibration(model, env, "uniform")
+    coherent = dc.replace(coherent, vibration_random=None)      # rectified parts only
     fixed = dc.replace(with_vibration(model, dc.replace(env, phase=np.zeros((3, 1))), "fixed"),
                        vibration_tones=None)
     flight = _rest(1200.0)

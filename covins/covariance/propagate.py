@@ -217,6 +217,18 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         first = 1
     steps = grid.size - 1
 
+    # random-phase vibration: the expected covariance of the oscillatory terms,
+    # carried by unit responses beside the recursion (covins.vibration.random_phase)
+    from covins.vibration.random_phase import (advance_responses, random_phase_terms,
+                                               unit_forcing, weight_matrices)
+
+    terms = random_phase_terms(model)
+    if terms is not None:
+        J = np.zeros((nc, 2 * terms.n_columns))
+        G, S_aff = weight_matrices(terms, p_ss[terms.affected])
+        src_of = {int(j): i for i, j in enumerate(src_state) if not src_noise[i]}
+        aff_src = np.array([src_of.get(int(j), -1) for j in terms.affected])
+
     def discretise(lo: int):
         hi = min(steps, lo + chunk)
         t0, h = grid[lo:hi], np.diff(grid[lo:hi + 1])
@@ -232,14 +244,19 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             omega_a = 0.5 * h[:, None, None] * (m1.core + m2.core)
             ops = replace(ops, phi_b=ops.phi_b + oscillatory_phi_b(model, mid, t0, h, omega_a,
                                                                    ops.phi_a))
-        return hi, ops
+        inc = None
+        if terms is not None:
+            mid = model.drive(flight.sample(t0 + 0.5 * h))
+            omega_a = 0.5 * h[:, None, None] * (m1.core + m2.core)
+            inc = unit_forcing(model, terms, mid, t0, h, omega_a, ops.phi_a)
+        return hi, ops, inc
 
     # discretisation (numpy, vectorised) of the next chunk runs in a worker thread
     # while the recursion of this one runs here: numpy and the kernel release the GIL
     pool = ThreadPoolExecutor(max_workers=2)
     pending = [pool.submit(discretise, lo) for lo in range(0, steps, chunk)[:2]]
     for lo in range(0, steps, chunk):
-        hi, ops = pending.pop(0).result()
+        hi, ops, inc = pending.pop(0).result()
         ahead = lo + 2 * chunk
         if ahead < steps:
             pending.append(pool.submit(discretise, ahead))
@@ -252,6 +269,14 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         kernel(ops.phi_a, ops.phi_b, ops.phi_d, ops.q_cc, ops.q_cs, ops.q_ss,
                (p_cc, p_cs, p_ss), src if budget else None,
                (record[sel] - lo - 1, rec_cc, rec_ss, rec_diag, rec_ll, rec_own))
+        if terms is not None:
+            dP, d_diag, d_ll = advance_responses(J, terms, ops.phi_a, inc,
+                                                 record[sel] - lo - 1, G, S_aff)
+            rec_cc += dP
+            if budget:
+                has = aff_src >= 0
+                rec_diag[:, aff_src[has]] += d_diag[:, has]
+                rec_ll[:, aff_src[has]] += d_ll[:, has]
         if sel.size:
             span = slice(sel[0], sel[-1] + 1)         # outputs are in time order
             out_cc[span], out_ss[span] = rec_cc, rec_ss

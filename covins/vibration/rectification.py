@@ -12,8 +12,9 @@ whose constant part over whole periods is r_ab = sum_i A_ai A_bi cos(alpha_ai - 
 (:mod:`covins.vibration.oscillatory`); against an exact closed form at rest
 (tests/test_vibration_exact.py) they change the east position sigma by
 2e-2 after one minute and 1e-3 after 15 minutes, the tilts by less than 2e-3.
-With independent random phases they are uncorrelated with the rectified part
-and add only in variance; they are not carried there yet. The rectified drift
+With random phases they are uncorrelated with the rectified part and add
+only in variance, in expectation over the phases
+(:mod:`covins.vibration.random_phase`). The rectified drift
 D r_ab, for the X gyro D_x r_yz, Y: D_y r_xz, Z: D_z r_xy:
 
 - fixed phases: r_ab is a constant added to the products (statistics
@@ -99,7 +100,7 @@ def phase_difference_rate(step: float, interval: float) -> float:
 
 
 def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "uniform",
-                   diffusion_rate: float | None = None) -> ErrorModel:
+                   diffusion_rate: float | None = None, oscillatory: bool = True) -> ErrorModel:
     """The model with the rectified vibration drift of ``env`` (see module docstring).
 
     Parameters
@@ -108,6 +109,10 @@ def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "unifo
         ``"fixed"``, ``"uniform"`` or ``"diffusing"``.
     diffusion_rate : float
         s2, rad^2/s, for ``"diffusing"``.
+    oscillatory : bool
+        With random phases, also carry the oscillatory terms in expectation
+        (:mod:`covins.vibration.random_phase`); False keeps the rectified
+        drift alone (the seed's model).
     """
     if env.axes != model.sensor_axes:
         raise InputError(f"the environment's axes ({env.axes}) differ from the model's sensor "
@@ -143,7 +148,8 @@ def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "unifo
         for k, axis in enumerate("xyz"))
     block = Block(BLOCK_TYPES["vibration"], "vibration", "vibration", states)
     return dataclasses.replace(model, blocks=model.blocks + (block,),
-                               vibration_dc=tuple(float(x) for x in rbar))
+                               vibration_dc=tuple(float(x) for x in rbar),
+                               vibration_random=env if oscillatory else None)
 
 
 def drift_deg_per_hour(model: ErrorModel) -> dict[str, float]:

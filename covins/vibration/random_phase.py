@@ -1,0 +1,403 @@
+"""The oscillatory part of vibration with random phases: its exact expected covariance.
+
+With random tone phases the vibration terms at the harmonics k w0 (k >= 1)
+of the specific force multiply sensor coefficients s that are random
+constants (g-sensitive gyro drift, g^2 (anisoelastic) drift, accelerometer
+scale factor and misalignment). Written as in :mod:`covins.vibration.oscillatory`,
+the core error is
+
+    x_c = u + sum_c 2 Re(e^{j theta_c} J_c s),    J_c' = F_cc J_c + b_c(t) e^{j nu_c t},  J_c(0) = 0,
+
+where u carries everything else and c runs over the *phase monomials* of
+the forcing: e^{j alpha_ak} (axis a, harmonic k; the terms linear in the
+vibration: g-sensitive, scale-factor and misalignment columns, and the
+static g x vibration part fbar_a v_b of the anisoelastic product) and, for
+the anisoelastic product v_a v_b of gyro i, e^{j (alpha_al + alpha_bm)}
+(at (l + m) w0) and e^{j (alpha_al - alpha_bm)} (l > m) or
+e^{j (alpha_bm - alpha_al)} (m > l) (at |l - m| w0). Every b_c depends on the
+monomial only through a constant amplitude, so one unit response per
+(axis, harmonic) and per (gyro, harmonic) suffices.
+
+Taking the expectation over the phases, with s independent of them and the
+harmonics' phases independent and uniform:
+
+- E[e^{j theta_c}] = 0 and E[e^{j (theta_c + theta_c')}] = 0 for monomials of
+  positive frequency, so the oscillatory part is uncorrelated with u and
+  with s, and only E[e^{j (theta_c - theta_c')}] remains:
+
+      E[x_c x_c^T] = E[u u^T] + 2 Re sum_{c, c'} E[e^{j (theta_c - theta_c')}] J_c P_ss J_c'^H;
+
+- linear monomials of one harmonic: E[e^{j (alpha_ak - alpha_bk)}] = C_ab, 1 on
+  the diagonal and gamma e^{j phase} for a coherent pair (the environment's
+  ``coherence`` and ``relative_phase``, phase of the first axis of the pair
+  minus the second's), so
+
+      dP = 2 Re sum_k sum_ab (A_ak A_bk / 4) C_ab U_ak P_ss U_bk^H;
+
+- product monomials of gyro i (pair (a, b)) at harmonic k, amplitude
+  A A / 4 each: mutually uncorrelated for independent axes; for a coherent
+  pair the sum monomials (l, m) and (m, l) correlate by gamma^2 and the two
+  difference monomials with the same (l, m) by gamma^2 e^{2 j phase}, so
+  W_ik = E|sum_c amp_c e^{j theta_c}|^2 and
+
+      dP = 2 sum_{i, k} W_ik sigma_{D_i}^2 Re(u_ik u_ik^H);
+
+  products of different gyros do not correlate (independent D_i).
+
+This is exact when the affected sensor coefficients are random constants,
+as in the seed's model (a Markov coefficient is refused). The unit responses
+are propagated step by step with the closed-form integral of
+:func:`covins.vibration.oscillatory.harmonic_step_integral`, at the same steps
+as everything else. With diffusing phases the same expression is used: the
+phase wander over the response time 1 / nu of a tone changes it by a
+relative O(s2 / nu) (1e-4 for the seed's wander at 51 Hz) of a term that is
+itself ~1e-4 of the vibration error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from covins.errors import InputError
+
+try:  # numba compiles the response recursion; without it the Python loop runs
+    from numba import njit
+except ImportError:  # pragma: no cover
+    njit = None
+from covins.vibration.rectification import PAIRS
+
+__all__ = ["RandomPhaseTerms", "random_phase_terms", "unit_forcing", "advance_responses",
+           "weight_matrices", "added_covariance"]
+
+_LINEAR_IN_F = ("gyro_g", "accel_scale_factor", "accel_misalignment")
+
+
+@dataclass(frozen=True)
+class RandomPhaseTerms:
+    """The unit responses' layout and their phase-moment weights.
+
+    Attributes
+    ----------
+    linear_omega : ndarray (K1,)
+        Tone frequencies, rad/s (the linear monomials e^{j alpha_ak}).
+    linear_weight : ndarray (K1, 3, 3) complex
+        (A_ak A_bk / 4) C_ab.
+    pair_omega : ndarray (K2,)
+        Sum and difference frequencies of the anisoelastic products, rad/s.
+    pair_weight : ndarray (3, K2)
+        W_ik, m^4/s^8, per gyro and frequency.
+    affected : ndarray (m,)
+        Sensor-state indices (from the first sensor state) of the affected columns.
+    g2 : ndarray (3,)
+        Positions in ``affected`` of the anisoelastic states of the X, Y, Z gyros.
+    """
+
+    linear_omega: np.ndarray
+    linear_weight: np.ndarray
+    pair_omega: np.ndarray
+    pair_weight: np.ndarray
+    affected: np.ndarray
+    g2: np.ndarray
+
+    @property
+    def n_columns(self) -> int:
+        """Columns of the stacked unit responses: (K1, 3 axes, m) then (K2, 3 gyros)."""
+        return self.linear_omega.size * 3 * self.affected.size + 3 * self.pair_omega.size
+
+    @property
+    def frequencies(self) -> np.ndarray:
+        """The linear then the product frequencies, rad/s."""
+        return np.concatenate([self.linear_omega, self.pair_omega])
+
+    def column_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per unit-response column: its frequency (index into ``frequencies``)
+        and its forcing column (index into the w of :func:`unit_forcing`)."""
+        m, K1, K2 = self.affected.size, self.linear_omega.size, self.pair_omega.size
+        freq = np.concatenate([np.repeat(np.arange(K1), 3 * m), np.repeat(K1 + np.arange(K2), 3)])
+        col = np.concatenate([np.tile(np.arange(3 * m), K1), np.tile(3 * m + np.arange(3), K2)])
+        return freq.astype(np.int64), col.astype(np.int64)
+
+
+def _coherence_matrix(env) -> np.ndarray:
+    """C_ab = E[e^{j (alpha_a - alpha_b)}] at any one tone."""
+    C = np.eye(3, dtype=complex)
+    for k, (a, b) in enumerate(PAIRS):
+        C[a, b] = env.coherence[k] * np.exp(1j * env.relative_phase[k])
+        C[b, a] = np.conj(C[a, b])
+    return C
+
+
+def _pair_weights(env, a: int, b: int, gamma: float, phase: float) -> dict[float, float]:
+    """Frequency (Hz) -> E|sum of the product monomials of v_a v_b there|^2."""
+    A, f = env.amplitude, np.asarray(env.frequency)
+    W: dict[float, float] = {}
+
+    def add(freq, value):
+        key = round(float(freq), 9)
+        W[key] = W.get(key, 0.0) + value
+
+    rho_diff = gamma**2 * np.cos(2 * phase)
+    for l in range(f.size):
+        for m in range(f.size):
+            # e^{j (alpha_al + alpha_bm)}; its swap (m, l) correlates by gamma^2
+            s = A[a, l] * A[b, m] / 4
+            add(f[l] + f[m], s**2 + (gamma**2 * s * A[a, m] * A[b, l] / 4 if l != m else 0.0))
+            if l > m:
+                # e^{j (alpha_al - alpha_bm)} and e^{j (alpha_bl - alpha_am)} at f_l - f_m
+                d1, d2 = A[a, l] * A[b, m] / 4, A[b, l] * A[a, m] / 4
+                add(f[l] - f[m], d1**2 + d2**2 + 2 * rho_diff * d1 * d2)
+    return W
+
+
+def random_phase_terms(model) -> RandomPhaseTerms | None:
+    """The oscillatory terms of a model with random-phase vibration (None without)."""
+    env = getattr(model, "vibration_random", None)
+    if env is None:
+        return None
+    layout, nc = model.layout, model.n_core
+    names = [b.name for b in model.blocks if b.type.name in _LINEAR_IN_F + ("gyro_g2",)]
+    affected = np.concatenate([np.arange(layout[n].start, layout[n].stop) - nc for n in names])
+    # coefficients switched off (sigma 0) contribute nothing: leave their columns out
+    affected = np.array([i for i in affected if layout.states[nc + i].sigma0 > 0], dtype=int)
+    if affected.size == 0:
+        return None
+    for i in affected:
+        state = layout.states[nc + i]
+        if state.kind != "constant":
+            raise InputError(f"random-phase vibration terms need random-constant sensor "
+                             f"coefficients; {state.name} is {state.kind}", key="phases")
+    g2_start = layout["gyro_g2"].start - nc
+    g2 = np.array([int(np.nonzero(affected == g2_start + i)[0][0]) if g2_start + i in affected
+                   else -1 for i in range(3)])
+    C = _coherence_matrix(env)
+    A = env.amplitude
+    lin_w = np.array([np.outer(A[:, k], A[:, k]) / 4 * C for k in range(A.shape[1])])
+    weights = [_pair_weights(env, a, b, env.coherence[i], env.relative_phase[i])
+               for i, (a, b) in enumerate(PAIRS)]
+    freqs = sorted({f for w in weights for f, v in w.items() if v > 0})
+    pair_w = np.array([[w.get(f, 0.0) for f in freqs] for w in weights]).reshape(3, len(freqs))
+    return RandomPhaseTerms(2 * np.pi * np.asarray(env.frequency, dtype=float), lin_w,
+                            2 * np.pi * np.array(freqs), pair_w, affected, g2)
+
+
+def unit_forcing(model, terms: RandomPhaseTerms, drive, t0, h, omega_a, phi_a):
+    """What the recursion needs to form each step's increment of the unit responses.
+
+    Over a step from t0 of length h, for a unit response of frequency nu and
+    real forcing column b (held at the step's middle),
+
+        J_{n+1} = e^{A h} J_n + int_0^h e^{A (h - s)} b e^{j nu (t0 + s)} ds,
+
+    and the integral is (j nu I - A)^{-1} (e^{j nu h} I - e^{A h}) b e^{j nu t0}
+    (as in :func:`covins.vibration.oscillatory.harmonic_step_integral`), with the
+    inverse by its Neumann series sum_{n<4} A^n / (j nu)^{n+1} (|A| / nu ~ 1e-4):
+
+        e^{j nu (t0 + h)} sum_n c_n A^n b - e^{j nu t0} sum_n c_n A^n e^{A h} b,  c_n = (j nu)^{-n-1}.
+
+    The real products A^n b and A^n e^{A h} b are formed here once for all
+    frequencies sharing b; the compiled recursion combines them.
+
+    Returns
+    -------
+    BC : ndarray (N, 2, 4, n_c, w)
+        A^n b and A^n e^{A h} b for the w distinct forcing columns.
+    phase0, phase1 : ndarray (N, F) complex
+        e^{j nu t0} and e^{j nu (t0 + h)} for the F distinct frequencies.
+    """
+    layout, nc = model.layout, model.n_core
+    n, m = len(drive), terms.affected.size
+    where = {int(c): i for i, c in enumerate(terms.affected)}
+    att, vel = slice(6, 9), slice(3, 6)
+    # b per unit vibration along sensor axis a: (N, 3 axes, n_c, m), real
+    b = np.zeros((n, 3, nc, m))
+    for block in model.blocks:
+        name = block.type.name
+        first = layout[block.name].start - nc
+        mine = [(j, where[first + j]) for j in range(len(block.states)) if first + j in where]
+        if not mine:
+            continue
+        own, cols = (np.array(x) for x in zip(*mine))
+        if name in _LINEAR_IN_F:
+            rows = att if block.type.target == "gyro" else vel
+            sign = -1.0 if block.type.target == "gyro" else 1.0
+            for a in range(3):
+                unit = np.zeros(3)
+                unit[a] = 1.0
+                probe = replace(drive, f_s=np.broadcast_to(unit, drive.f_s.shape).copy())
+                column = sign * (drive.c_sn @ block.type.columns(probe)[:, :, own])
+                for c_local, c in enumerate(cols):
+                    b[:, a, rows, c] = column[:, :, c_local]
+        elif name == "gyro_g2":
+            # static g x vibration: fbar_a v_b + v_a fbar_b of gyro i's pair (a, b)
+            for i, c in zip(own, cols):
+                pa, pb = PAIRS[i]
+                b[:, pb, att, c] += -drive.c_sn[:, :, i] * drive.f_s[:, pa, None]
+                b[:, pa, att, c] += -drive.c_sn[:, :, i] * drive.f_s[:, pb, None]
+    A = omega_a / h[:, None, None]
+    bp = np.zeros((n, nc, 3))                   # gyro i's drift on the tilt rows: -C_s^n e_i
+    bp[:, att, :] = -drive.c_sn
+    b = np.concatenate([b.transpose(0, 2, 1, 3).reshape(n, nc, 3 * m), bp], axis=2)
+    BC = np.empty((n, 2, 4, nc, b.shape[2]))
+    BC[:, 0, 0], BC[:, 1, 0] = b, phi_a @ b
+    for k in range(1, 4):
+        BC[:, :, k] = A[:, None] @ BC[:, :, k - 1]
+    nus = terms.frequencies
+    phase0 = np.exp(1j * nus[None, :] * t0[:, None])
+    return BC, phase0, phase0 * np.exp(1j * nus[None, :] * h[:, None])
+
+
+def _advance_loop(J, phi_a, BC, phase0, phase1, coef_re, coef_im, freq_of, col_of, record,
+                  g_ptr, g_idx, g_val, state_of, dP, per, latlon):
+    """The unit-response recursion, with the quadratic form at the records.
+
+    J (n_c, 2 M) = [Re | Im] of the M complex unit responses. Step s:
+    inc_c = phase1[s, f] sum_n c_fn BC[s, 0, n, :, w] - phase0[s, f] sum_n c_fn BC[s, 1, n, :, w]
+    (f, w = freq_of[c], col_of[c]; :func:`unit_forcing`), J <- phi_a[s] J + inc.
+    After step record[r]: Y = J G (G symmetric, CSR), dP[r] = Y J^T, and per
+    state j its columns' share of the diagonal and of element (1, 0).
+    """
+    n, M2 = J.shape
+    M = M2 // 2
+    tmp = np.empty_like(J)
+    Y = np.empty_like(J)
+    r = 0
+    for s in range(phi_a.shape[0]):
+        for c in range(M):
+            f, w = freq_of[c], col_of[c]
+            p1r, p1i = phase1[s, f].real, phase1[s, f].imag
+            p0r, p0i = phase0[s, f].real, phase0[s, f].imag
+            for i in range(n):
+                br = bi = cr = ci = 0.0
+                for k in range(4):
+                    b, d = BC[s, 0, k, i, w], BC[s, 1, k, i, w]
+                    br += coef_re[f, k] * b
+                    bi += coef_im[f, k] * b
+                    cr += coef_re[f, k] * d
+                    ci += coef_im[f, k] * d
+                tmp[i, c] = p1r * br - p1i * bi - (p0r * cr - p0i * ci)
+                tmp[i, M + c] = p1r * bi + p1i * br - (p0r * ci + p0i * cr)
+        for i in range(n):
+            for k in range(n):
+                a = phi_a[s, i, k]
+                for c in range(M2):
+                    tmp[i, c] += a * J[k, c]
+        J[:, :] = tmp
+        while r < record.size and record[r] == s:
+            for i in range(n):
+                for c in range(M2):
+                    acc = 0.0
+                    for p in range(g_ptr[c], g_ptr[c + 1]):
+                        acc += g_val[p] * J[i, g_idx[p]]
+                    Y[i, c] = acc
+            for i in range(n):
+                for l in range(i + 1):
+                    acc = 0.0
+                    for c in range(M2):
+                        acc += Y[i, c] * J[l, c]
+                    dP[r, i, l] = acc
+                    dP[r, l, i] = acc
+            per[r, :, :] = 0.0
+            latlon[r, :] = 0.0
+            for c in range(M2):
+                j = state_of[c]
+                for i in range(n):
+                    per[r, j, i] += Y[i, c] * J[i, c]
+                latlon[r, j] += Y[1, c] * J[0, c]
+            r += 1
+
+
+_advance_compiled = njit(cache=True, nogil=True)(_advance_loop) if njit is not None else None
+
+
+def advance_responses(J: np.ndarray, terms: RandomPhaseTerms, phi_a: np.ndarray, forcing,
+                      record: np.ndarray, G, S: np.ndarray):
+    """Step the unit responses J through a chunk in place and return the
+    oscillatory terms' expected covariance after the local steps ``record``.
+
+    J is kept real, (n_c, 2 M) = [Re J | Im J]: phi_a is real, so the two
+    parts advance alike. The recursion is compiled by numba (a loop is
+    unavoidable: each step needs the last); at each record it forms the
+    quadratic form X G X^T of :func:`weight_matrices`.
+
+    Returns
+    -------
+    dP : ndarray (R, n_c, n_c)
+    per_state : ndarray (R, m, n_c)
+        Each affected state's contribution to the core variances.
+    per_state_latlon : ndarray (R, m)
+        ... to cov(lat, lon) (core rows 1, 0).
+    """
+    BC, phase0, phase1 = forcing
+    R, nc, m = record.size, J.shape[0], S.shape[1]
+    dP, per, latlon = np.empty((R, nc, nc)), np.empty((R, m, nc)), np.empty((R, m))
+    coef = 1.0 / (1j * terms.frequencies[:, None]) ** np.arange(1, 5)
+    freq_of, col_of = terms.column_maps()
+    state_of = np.argmax(S, axis=1).astype(np.int64)
+    kernel = _advance_compiled or _advance_loop
+    kernel(J, np.ascontiguousarray(phi_a), BC, phase0, phase1, coef.real.copy(),
+           coef.imag.copy(), freq_of, col_of, np.asarray(record, dtype=np.int64),
+           G.indptr.astype(np.int64), G.indices.astype(np.int64), G.data, state_of,
+           dP, per, latlon)
+    return dP, per, latlon
+
+
+def weight_matrices(terms: RandomPhaseTerms, p_affected: np.ndarray):
+    """The phase-moment weights as a real quadratic form on [Re J | Im J].
+
+    For complex columns x_c and Hermitian weights H (here 2 p_j times the
+    phase moments), Re sum_{c c'} H_cc' x_c x_c'^H = X G X^T with
+    X = [Re | Im] and G = [[Re H, Im H], [-Im H, Re H]] (symmetric).
+
+    Returns
+    -------
+    G : scipy.sparse.csr_matrix (2 M, 2 M)
+    S : ndarray (2 M, m)
+        Indicator of the state each column multiplies (for the budget).
+    """
+    from scipy import sparse
+
+    m, K1, K2 = terms.affected.size, terms.linear_omega.size, terms.pair_omega.size
+    M = terms.n_columns
+    H = sparse.lil_matrix((M, M), dtype=complex)
+    S = np.zeros((2 * M, m))
+    for k in range(K1):
+        for a in range(3):
+            for b in range(3):
+                w = terms.linear_weight[k, a, b]
+                if w == 0:
+                    continue
+                for j in range(m):
+                    H[(k * 3 + a) * m + j, (k * 3 + b) * m + j] = 2 * p_affected[j] * w
+            for j in range(m):
+                S[[(k * 3 + a) * m + j, M + (k * 3 + a) * m + j], j] = 1.0
+    for g in range(3):
+        for k in range(K2):
+            c = K1 * 3 * m + k * 3 + g
+            if terms.g2[g] >= 0:
+                H[c, c] = 2 * p_affected[terms.g2[g]] * terms.pair_weight[g, k]
+                S[[c, M + c], terms.g2[g]] = 1.0
+    H = H.tocsr()
+    G = sparse.bmat([[H.real, H.imag], [-H.imag, H.real]], format="csr")
+    return G, S
+
+
+def added_covariance(X: np.ndarray, G, S: np.ndarray):
+    """The oscillatory terms' expected covariance from unit responses X (R, n_c, 2 M).
+
+    Returns
+    -------
+    dP : ndarray (R, n_c, n_c)
+        X G X^T.
+    per_state : ndarray (R, m, n_c)
+        Each affected state's contribution to the core variances.
+    per_state_latlon : ndarray (R, m)
+        ... to cov(lat, lon) (core rows 1, 0).
+    """
+    R, nc, M2 = X.shape
+    Y = (G @ X.reshape(R * nc, M2).T).T.reshape(R, nc, M2)       # X G (G symmetric)
+    dP = Y @ X.transpose(0, 2, 1)
+    per = ((Y * X) @ S).transpose(0, 2, 1)
+    latlon = (Y[:, 1] * X[:, 0]) @ S
+    return dP, per, latlon

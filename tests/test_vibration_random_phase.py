@@ -1,0 +1,153 @@
+"""Random-phase vibration: the oscillatory terms' exact expectation over the phases.
+
+Reference: with fixed phases the propagator integrates every oscillatory
+term exactly (tests/test_vibration_exact.py). For given phases the covariance
+P(alpha) is a trigonometric polynomial in the phases: each error is linear in
+the phase monomials e^{j alpha_ak}, e^{j (alpha_al +/- alpha_bm)} (and the
+rectified constant in e^{j (alpha_ak - alpha_bk)}), so P has monomials e^{j m.alpha}
+with |m|_1 <= 4 and |m_i| <= 2. An equal-weight rank-1 lattice rule
+alpha_p = 2 pi p z / N is exact for every monomial with m.z != 0 mod N, so its
+average over N fixed-phase runs *is* the expectation over independent uniform
+phases, by a route that shares nothing with covins.vibration.random_phase.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from covins.covariance.propagate import propagate
+from covins.study import load_study
+from covins.vibration import load_environment, with_vibration
+from covins.vibration.environment import ToneEnvironment
+from covins.vibration.random_phase import _advance_loop, advance_responses
+
+SOURCES = ('sources.only=["gyro g^2-sensitivity", "gyro g-sensitivity", '
+           '"accelerometer scale factor", "accelerometer misalignment"]')
+TIMES = np.array([1.0, 5.0, 20.0])
+
+
+@pytest.fixture(scope="module")
+def at_rest():
+    """The vibration-15min flight and its model with every specific-force
+    coefficient a source, without vibration."""
+    study = load_study("vibration-15min", [SOURCES])
+    m = study.model
+    base = dataclasses.replace(m, blocks=tuple(b for b in m.blocks if b.name != "vibration"),
+                               vibration_dc=(0.0, 0.0, 0.0), vibration_random=None,
+                               vibration_tones=None)
+    return study.flight, base
+
+
+def _two_tones(**kw) -> ToneEnvironment:
+    c130 = load_environment("c130a")
+    return ToneEnvironment("two", c130.frequency[:2], c130.amplitude[:, :2], axes=c130.axes,
+                           **kw)
+
+
+def _sigmas(model, flight):
+    P = propagate(model, flight, TIMES, budget=False).core_cov
+    return np.sqrt(np.diagonal(P, axis1=1, axis2=2))
+
+
+def _phase_average(base, flight, env, phase_sets) -> np.ndarray:
+    acc = 0.0
+    for phases in phase_sets:
+        fixed = with_vibration(base, dataclasses.replace(env, phase=phases), "fixed")
+        acc = acc + propagate(fixed, flight, TIMES, budget=False).core_cov
+    P = acc / len(phase_sets)
+    return np.sqrt(np.diagonal(P, axis1=1, axis2=2))
+
+
+def _korobov_lattice(dim: int) -> tuple[int, np.ndarray]:
+    """Smallest N (and z = (1, a, a^2, ...) mod N) exact for |m|_1 <= 4, |m_i| <= 2."""
+    ms = np.array([m for m in itertools.product(range(-2, 3), repeat=dim)
+                   if 0 < sum(map(abs, m)) <= 4])
+    for N in range(2 * dim + 1, 2000):
+        for a in range(2, N):
+            z = np.array([pow(a, i, N) for i in range(dim)])
+            if np.all((ms @ z) % N != 0):
+                return N, z
+    raise AssertionError("no lattice found")
+
+
+def test_uniform_phases_equal_the_lattice_average_of_fixed_phases(at_rest):
+    """Two tones (51, 102 Hz) on three independent axes, every specific-force
+    coefficient a source, at rest: the expected covariance with the oscillatory
+    terms equals the exact phase average of fixed-phase runs to 1e-12 on every
+    core sigma at 1, 5 and 20 s; without them (the rectified drift alone) it
+    does not (by 7e-8 here: the check resolves them)."""
+    flight, base = at_rest
+    env = _two_tones()
+    N, z = _korobov_lattice(6)
+    phase_sets = [(2 * math.pi * p * z / N % (2 * math.pi)).reshape(3, 2) for p in range(N)]
+    reference = _phase_average(base, flight, env, phase_sets)
+    exact = _sigmas(with_vibration(base, env, "uniform"), flight)
+    drift_only = _sigmas(with_vibration(base, env, "uniform", oscillatory=False), flight)
+    assert np.max(np.abs(exact / reference - 1)) < 1e-12
+    assert np.max(np.abs(drift_only / reference - 1)) > 1e-8       # measured 7e-8
+
+
+def test_coherent_axes_equal_the_average_over_the_common_phases(at_rest):
+    """Fully coherent axes (coherence 1, relative phases 0.4, 1.1, 0.7 rad for
+    (y, z), (x, z), (x, y)): alpha_ak = phi_k + theta_a, so the expectation is
+    a 2-D average over the common phases phi_1, phi_2; a 5 x 5 grid is exact
+    (degree <= 4 in each). Exercises the gamma^2 weights of the swapped sum and
+    the paired difference monomials."""
+    flight, base = at_rest
+    theta = np.array([1.1, 0.4, 0.0])                 # theta_x, theta_y, theta_z
+    env = _two_tones(coherence=(1.0, 1.0, 1.0),
+                     relative_phase=(theta[1] - theta[2], theta[0] - theta[2],
+                                     theta[0] - theta[1]))
+    grid = 2 * math.pi * np.arange(5) / 5
+    phase_sets = [theta[:, None] + np.array([p1, p2])[None, :]
+                  for p1, p2 in itertools.product(grid, grid)]
+    reference = _phase_average(base, flight, env, phase_sets)
+    exact = _sigmas(with_vibration(base, env, "uniform"), flight)
+    assert np.max(np.abs(exact / reference - 1)) < 1e-12
+
+
+def test_budget_of_the_oscillatory_terms_adds_up_to_the_total(at_rest):
+    """Each coefficient's share of the oscillatory covariance goes to its own
+    source: the per-source core variances and cov(lat, lon) sum to the totals."""
+    flight, base = at_rest
+    result = propagate(with_vibration(base, _two_tones(), "uniform"), flight, TIMES)
+    total = np.diagonal(result.core_cov, axis1=1, axis2=2)
+    np.testing.assert_allclose(result.source_core_var.sum(axis=1), total, rtol=1e-12)
+    np.testing.assert_allclose(result.source_latlon.sum(axis=1), result.core_cov[:, 1, 0],
+                               rtol=1e-10, atol=1e-30)
+
+
+def test_compiled_response_recursion_equals_its_python_loop(at_rest):
+    """The numba kernel and the same function run as Python give the same result."""
+    flight, base = at_rest
+    from covins.vibration.random_phase import random_phase_terms, weight_matrices
+
+    model = with_vibration(base, _two_tones(), "uniform")
+    terms = random_phase_terms(model)
+    rng = np.random.default_rng(1)
+    T, nc, M = 6, model.n_core, terms.n_columns
+    phi = np.eye(nc) + 1e-3 * rng.normal(size=(T, nc, nc))
+    forcing = (rng.normal(size=(T, 2, 4, nc, 3 * terms.affected.size + 3)),
+               np.exp(1j * rng.uniform(0, 6, (T, terms.frequencies.size))),
+               np.exp(1j * rng.uniform(0, 6, (T, terms.frequencies.size))))
+    G, S = weight_matrices(terms, rng.uniform(0.5, 1.0, terms.affected.size))
+    record = np.array([1, 3, 5])
+    J1, J2 = rng.normal(size=(nc, 2 * M)), None
+    J2 = J1.copy()
+    compiled = advance_responses(J1, terms, phi, forcing, record, G, S)
+    import covins.vibration.random_phase as rp
+
+    saved, rp._advance_compiled = rp._advance_compiled, None
+    try:
+        python = advance_responses(J2, terms, phi, forcing, record, G, S)
+    finally:
+        rp._advance_compiled = saved
+    assert _advance_loop is not None
+    for a, b in zip(compiled, python):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-300)
+    np.testing.assert_allclose(J1, J2, rtol=1e-13)
