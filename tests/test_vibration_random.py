@@ -342,3 +342,69 @@ def test_study_runs_with_the_c130a_psd(tmp_path):
     assert walk["z gyro"] == pytest.approx(
         math.degrees(math.sqrt(model.layout.state("gyro_g2.z").sigma0 ** 2 * closed[2])) * 60,
         rel=2e-6)
+
+
+_TURN = """
+[mission]
+name = "turn"
+[start]
+latitude = "35 deg"
+longitude = "-90 deg"
+altitude = "10000 ft"
+heading = "0 deg"
+speed = "250 kt"
+[[segment]]
+duration = "60 s"
+maneuver = "turn"
+angle = "60 deg"
+normal_acceleration = "0.5 g"
+"""
+
+
+def test_white_core_noise_in_a_turn_matches_the_lyapunov_ode(tmp_path):
+    """In a 60 s coordinated turn (roll-in, 60 deg at 0.5 g, roll-out) the white
+    inputs' axes turn with the aircraft: propagate (Magnus steps of <= 1 s and
+    0.01 rad, the noise columns linear through their Gauss-point values, the
+    partial transitions by sub-interval Magnus) against classical Runge-Kutta
+    on P' = A(t) P + P A(t)' + B(t) diag(q) B(t)' at <= 0.005 s ending on the
+    phase boundaries (unchanged to 1e-9 at 0.01 and 0.02 s), F and B sampled
+    from the model. Tolerance 1e-8 relative on every core variance. (At the
+    default 5 s / 0.05 rad steps the error is 2.5e-7, in lat and lon.)"""
+    path = tmp_path / "turn.toml"
+    path.write_text(_TURN)
+    flight = fly(load_mission(str(path)))
+    model = _rest_model(load_environment("c130a-psd"))
+    nc = model.n_core
+    cols = np.arange(model.layout["random_vibration"].start,
+                     model.layout["random_vibration"].stop) - nc
+    result = propagate(model.only(["vibration"]), flight, np.array([30.0, 60.0]), budget=False,
+                       max_step=1.0, max_angle=0.01)
+
+    # RK4 steps of <= 0.005 s ending on every phase boundary (F has kinks there)
+    edges = sorted({0.0, 30.0, 60.0} | {p.t0 for p in flight.phases} | {p.t1 for p in flight.phases})
+    grid = np.unique(np.concatenate([np.linspace(a, b, int(np.ceil((b - a) / 0.005)) + 1)
+                                     for a, b in zip(edges[:-1], edges[1:]) if b > a]))
+    t, h = grid[:-1], np.diff(grid)
+    steps = t.size
+    m = model.evaluate(flight.sample(np.concatenate([t, t + h / 2, t + h])))
+    A = m.core.reshape(3, steps, nc, nc)
+    B = m.coupling[:, :, cols]
+    Q = np.einsum("nik,nk,njk->nij", B, m.noise[:, nc + cols], B).reshape(3, steps, nc, nc)
+
+    def rate(k, s, P):
+        a = A[s, k]
+        return a @ P + P @ a.T + Q[s, k]
+
+    P = np.zeros((nc, nc))
+    out = {}
+    for k in range(steps):
+        dt = h[k]
+        k1 = rate(k, 0, P)
+        k2 = rate(k, 1, P + dt / 2 * k1)
+        k3 = rate(k, 1, P + dt / 2 * k2)
+        k4 = rate(k, 2, P + dt * k3)
+        P = P + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if abs(grid[k + 1] - 30.0) < 1e-9 or abs(grid[k + 1] - 60.0) < 1e-9:
+            out[round(grid[k + 1])] = P.copy()
+    for i, k in enumerate((30, 60)):
+        assert np.allclose(np.diag(result.core_cov[i]), np.diag(out[k]), rtol=1e-8, atol=0)

@@ -215,8 +215,14 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
 
     a polynomial of degree 2 terms + 3: exact with the same terms + 2 Gauss-Legendre
     nodes. With F constant over the step this is the exact integral (Van Loan's
-    Qd restricted to the core; tests/test_vibration_random.py checks it against
-    a fine-step integration of the Lyapunov ODE).
+    Qd restricted to the core). Where A varies within the step the transition
+    of the last fraction s is the fourth-order Magnus exponential of that
+    sub-interval instead (A linear through its Gauss-point values; see
+    ``_white_noise_integral``): a white input on the tilts reaches the velocity
+    through f^n x phi within the step, and e^{s Omega_a} would leave a
+    second-order error there (1.7e-4 in the altitude variance of a turn at
+    5 s steps, 3e-8 with the sub-interval exponentials). tests/test_vibration_random.py
+    checks both against fine-step integrations of the Lyapunov ODE.
     """
     h = np.asarray(h, dtype=float)
     c = (math.sqrt(3) / 12) * h**2
@@ -289,25 +295,52 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     if white.size:
         q_cc[:, np.searchsorted(noisy, white)] = _white_noise_integral(
             powers, inv_fact, b1[:, :, white], b2[:, :, white], nodes, frac,
-            wq[:, np.searchsorted(noisy, white)])
+            wq[:, np.searchsorted(noisy, white)], h, a1, a2)
         phi_b[:, :, white] = 0.0       # a white input has no memory
         q_cs[:, :, white] = 0.0
         q_ss[:, white] = 0.0
     return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, noisy)
 
 
-def _white_noise_integral(powers, inv_fact, b1, b2, nodes, frac, wq) -> np.ndarray:
+def _white_noise_integral(powers, inv_fact, b1, b2, nodes, frac, wq, h, a1, a2) -> np.ndarray:
     """q_cc of white inputs through the columns b (see :func:`structured_step`).
 
     powers (N, T+1, nc, nc): Omega_a^i; b1, b2 (N, nc, k) the columns at the
     Gauss points; nodes, frac (M,) the quadrature nodes (fraction of the step
     still to go) and their position between the Gauss points; wq (N, k, M) the
-    weights times h q at the nodes. Returns (N, k, nc, nc).
+    weights times h q at the nodes; h, a1, a2 the steps and core blocks at the
+    Gauss points. Returns (N, k, nc, nc).
+
+    Where A varies within the step, the transition over the last fraction s
+    is not e^{s Omega_a} but, with A linear through its Gauss-point values,
+    the fourth-order Magnus exponential of that sub-interval,
+    e^{sigma A_m + sigma^3 / 12 [A', A_m]} (sigma = s h, A_m = A at its centre,
+    A' the slope): the white input reaches the velocity rows through f^n x phi
+    within the step, and the whole-step generator would make the noise
+    integral only second-order accurate in turns.
     """
     terms = powers.shape[1] - 1
     # e^{s Omega_a} b(s) = sum_i s^i / i! (Omega_a^i b1 + frac(s) Omega_a^i (b2 - b1))
     taylor = nodes[None, :] ** np.arange(terms + 1)[:, None] * inv_fact[:terms + 1, None]
-    g1 = np.einsum("nijc,im->ncjm", powers @ b1[:, None], taylor)         # (N, k, nc, M)
-    g2 = np.einsum("nijc,im->ncjm", powers @ (b2 - b1)[:, None], taylor)
-    g = g1 + g2 * frac
+    g = (np.einsum("nijc,im->ncjm", powers @ b1[:, None], taylor)
+         + np.einsum("nijc,im->ncjm", powers @ (b2 - b1)[:, None], taylor) * frac)  # (N, k, nc, M)
+    moving = np.nonzero(np.any(a1 != a2, axis=(1, 2)))[0]
+    if moving.size:
+        g[moving] = _moving_responses(h[moving], a1[moving], a2[moving], b1[moving],
+                                      b2[moving], nodes, frac, terms + 2)
     return (g * wq[:, :, None, :]) @ np.swapaxes(g, -1, -2)
+
+
+def _moving_responses(h, a1, a2, b1, b2, nodes, frac, terms) -> np.ndarray:
+    """Phi(t + h, t + h (1 - s)) b(s) at the nodes s, A linear in time; (N, k, nc, M)."""
+    g1, g2 = GAUSS2
+    slope = (a2 - a1) / ((g2 - g1) * h)[:, None, None]                 # dA/dt
+    centre = ((1 - nodes / 2) - g1) / (g2 - g1)                         # (M,)
+    a_mid = a1[:, None] + (a2 - a1)[:, None] * centre[None, :, None, None]   # (N, M, nc, nc)
+    sigma = (nodes[None, :] * h[:, None])[..., None, None]
+    omega = sigma * a_mid + sigma**3 / 12 * (slope[:, None] @ a_mid - a_mid @ slope[:, None])
+    b = b1[:, None] + (b2 - b1)[:, None] * frac[None, :, None, None]     # (N, M, nc, k)
+    g = b.copy()
+    for i in range(terms, 0, -1):             # Horner: e^X b = b + X (b + X (b + ...) / 2) / 1
+        g = b + omega @ g / i
+    return np.moveaxis(g, (1, 3), (3, 1))
