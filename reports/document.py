@@ -70,7 +70,11 @@ class Table:
 
 @dataclass(frozen=True)
 class Figure:
-    """A matplotlib figure, saved as ``figures/<name>.png``, with its caption."""
+    """A matplotlib figure, saved as ``figures/<name>.png``, with its caption.
+
+    When another figure of the report already has the name, the file is
+    ``<name>-2.png`` (and so on), so that sections can be combined freely.
+    """
 
     name: str
     title: str
@@ -153,7 +157,7 @@ def write_report(title: str, sections, folder, *, subtitle: str = "") -> Path:
     try:
         os.chmod(staging, 0o755)
         pngs = _save_figures(sections, staging / "figures")
-        (staging / "report.md").write_text(_markdown(title, subtitle, sections), "utf-8")
+        (staging / "report.md").write_text(_markdown(title, subtitle, sections, pngs), "utf-8")
         (staging / "report.html").write_text(_html(title, subtitle, sections, pngs), "utf-8")
         _replace(staging, folder)
     finally:
@@ -183,20 +187,27 @@ def _walk(blocks):
             yield from _walk(block.blocks)
 
 
-def _save_figures(sections, folder: Path) -> dict[str, bytes]:
-    """Save every figure as PNG; name -> PNG bytes."""
+def _save_figures(sections, folder: Path) -> dict[int, tuple[str, bytes]]:
+    """Save every figure as PNG; id(figure block) -> (file stem, PNG bytes).
+
+    A name used by two different figures (two reports' sections combined)
+    gets a suffix, ``name-2``, for the second.
+    """
     folder.mkdir()
-    pngs = {}
+    saved, taken = {}, set()
     for block in _walk(sections):
-        if not isinstance(block, Figure):
+        if not isinstance(block, Figure) or id(block) in saved:
             continue
-        if block.name in pngs:
-            raise ValueError(f"two figures are named {block.name!r}")
+        stem, k = block.name, 1
+        while stem in taken:
+            k += 1
+            stem = f"{block.name}-{k}"
+        taken.add(stem)
         buf = io.BytesIO()
         block.figure.savefig(buf, format="png", dpi=DPI)
-        pngs[block.name] = buf.getvalue()
-        (folder / f"{block.name}.png").write_bytes(pngs[block.name])
-    return pngs
+        saved[id(block)] = stem, buf.getvalue()
+        (folder / f"{stem}.png").write_bytes(buf.getvalue())
+    return saved
 
 
 class _Numbers:
@@ -234,17 +245,17 @@ def _md_cell(text: str) -> str:
     return text.replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
 
 
-def _markdown(title: str, subtitle: str, sections) -> str:
+def _markdown(title: str, subtitle: str, sections, pngs) -> str:
     lines = [f"# {title}", ""]
     if subtitle:
         lines += [subtitle, ""]
     numbers_ = _Numbers()
     for section in sections:
-        _md_section(section, 2, lines, numbers_)
+        _md_section(section, 2, lines, numbers_, pngs)
     return "\n".join(lines).rstrip() + "\n"
 
 
-def _md_section(section: Section, level: int, lines: list, numbers_: _Numbers) -> None:
+def _md_section(section: Section, level: int, lines: list, numbers_: _Numbers, pngs) -> None:
     lines += [f"{'#' * min(level, 6)} {section.title}", ""]
     if section.seed_ref:
         lines += [f"*Seed: {section.seed_ref}*", ""]
@@ -252,10 +263,10 @@ def _md_section(section: Section, level: int, lines: list, numbers_: _Numbers) -
         if isinstance(block, str):
             lines += [block.strip(), ""]
         elif isinstance(block, Section):
-            _md_section(block, level + 1, lines, numbers_)
+            _md_section(block, level + 1, lines, numbers_, pngs)
         elif isinstance(block, Figure):
             n = numbers_.next_figure()
-            lines += [f"![{_md_cell(block.title)}](figures/{block.name}.png)", "",
+            lines += [f"![{_md_cell(block.title)}](figures/{pngs[id(block)][0]}.png)", "",
                       f"*Figure {n}: {block.title}*", ""]
         else:
             n = numbers_.next_table()
@@ -317,7 +328,7 @@ def _html_paragraphs(text: str) -> list[str]:
     return out
 
 
-def _html(title: str, subtitle: str, sections, pngs: dict[str, bytes]) -> str:
+def _html(title: str, subtitle: str, sections, pngs) -> str:
     parts = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
              f"<title>{html.escape(title)}</title>", f"<style>{_CSS}</style>", "</head>",
              "<body>", f"<h1>{html.escape(title)}</h1>"]
@@ -335,7 +346,7 @@ def _html(title: str, subtitle: str, sections, pngs: dict[str, bytes]) -> str:
 
 
 def _html_section(section: Section, level: int, parts: list, numbers_: _Numbers,
-                  pngs: dict[str, bytes], anchor: str) -> None:
+                  pngs, anchor: str) -> None:
     tag = f"h{min(level, 6)}"
     heading = html.escape(section.title)
     if section.folded:
@@ -353,9 +364,10 @@ def _html_section(section: Section, level: int, parts: list, numbers_: _Numbers,
             _html_section(block, level + 1, parts, numbers_, pngs, f"{anchor}-{sub}")
         elif isinstance(block, Figure):
             n = numbers_.next_figure()
-            data = base64.b64encode(pngs[block.name]).decode("ascii")
+            stem, png = pngs[id(block)]
+            data = base64.b64encode(png).decode("ascii")
             parts.append(f'<figure><img src="data:image/png;base64,{data}" '
-                         f'alt="{html.escape(block.title)}" data-name="{block.name}">'
+                         f'alt="{html.escape(block.title)}" data-name="{stem}">'
                          f"<figcaption>Figure {n}: {html.escape(block.title)}</figcaption>"
                          "</figure>")
         else:

@@ -318,6 +318,23 @@ def test_html_escapes_text_folds_sections_and_names_the_seed(tmp_path):
     assert "*Seed: Fig. 26*" in md
 
 
+def test_figures_of_the_same_name_from_combined_sections_get_their_own_files(tmp_path):
+    def figure(colour):
+        fig = new_figure(3, 2)
+        fig.add_subplot().plot([0, 1], [1, 0], color=colour)
+        return Figure("curve", f"a {colour} curve", fig)
+
+    folder = write_report("combined", [Section("a", [figure("red")]),
+                                       Section("b", [figure("blue")])], tmp_path / "r")
+    files = {p.name: p.read_bytes() for p in (folder / "figures").iterdir()}
+    assert sorted(files) == ["curve-2.png", "curve.png"] and len(set(files.values())) == 2
+    md = (folder / "report.md").read_text()
+    assert "](figures/curve.png)" in md and "](figures/curve-2.png)" in md
+    text = (folder / "report.html").read_text()
+    inlined = dict(zip(re.findall(r'data-name="([^"]+)"', text), _decode_pngs(text)))
+    assert {f"{k}.png": v for k, v in inlined.items()} == files
+
+
 def test_a_table_row_of_the_wrong_length_is_refused_with_its_name():
     with pytest.raises(ValueError, match=r"table 'budget': row 1 has 1 cells, expected 2"):
         Table("budget", ["source", "sigma"], [["a", 1.0], ["b"]])
