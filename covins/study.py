@@ -56,7 +56,7 @@ _KEYS = {
     "sources": {"scale", "off", "only"},
     "mission": {"alignment_heading", "alignment"},
     "vibration": {"model", "phases", "phase_step", "phase_interval", "phase_seed", "method",
-                  "injection_interval", "seed_factor"},
+                  "injection_interval", "seed_factor", "oscillatory"},
     "propagation": {"max_step", "max_angle"},
     "requirement": None,
     "allocation": {"objective", "fixed", "bounds", "weights", "costs"},
@@ -305,9 +305,13 @@ def _vibration(model, table: dict, source: str):
         seed = table.get("phase_seed", 0)
         rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
         env = dataclasses.replace(env, phase=rng.uniform(0, 2 * math.pi, env.amplitude.shape))
+    oscillatory = table.get("oscillatory", True)
+    if not isinstance(oscillatory, bool):
+        raise InputError("expected true or false (carry the oscillatory terms with random "
+                         "phases)", source=source, where=where, key="oscillatory")
     try:
         if env is not None:
-            model = with_vibration(model, env, phases, rate)
+            model = with_vibration(model, env, phases, rate, oscillatory=oscillatory)
         if random_part is not None:
             model = with_random_vibration(model, dataclasses.replace(random_part, tones=env),
                                           phases)

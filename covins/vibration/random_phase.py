@@ -102,9 +102,23 @@ class RandomPhaseTerms:
     g2: np.ndarray
 
     @property
+    def live(self) -> list[tuple[int, int]]:
+        """The (axis a, affected state j) forcing columns that can be nonzero:
+        every axis for the linear blocks, the pair's two axes for gyro i's D
+        (its static g x vibration terms fbar_a v_b + v_a fbar_b)."""
+        g2 = {int(j): i for i, j in enumerate(self.g2) if j >= 0}
+        return [(a, j) for j in range(self.affected.size) for a in range(3)
+                if j not in g2 or a in PAIRS[g2[j]]]
+
+    @property
+    def gyros(self) -> list[int]:
+        """The gyros whose D is a source (their product monomials)."""
+        return [i for i in range(3) if self.g2[i] >= 0]
+
+    @property
     def n_columns(self) -> int:
-        """Columns of the stacked unit responses: (K1, 3 axes, m) then (K2, 3 gyros)."""
-        return self.linear_omega.size * 3 * self.affected.size + 3 * self.pair_omega.size
+        """Columns of the unit responses: (K1 tones, live) then (K2 frequencies, gyros)."""
+        return self.linear_omega.size * len(self.live) + self.pair_omega.size * len(self.gyros)
 
     @property
     def frequencies(self) -> np.ndarray:
@@ -115,8 +129,11 @@ class RandomPhaseTerms:
         """Per unit-response column: its frequency (index into ``frequencies``)
         and its forcing column (index into the w of :func:`unit_forcing`)."""
         m, K1, K2 = self.affected.size, self.linear_omega.size, self.pair_omega.size
-        freq = np.concatenate([np.repeat(np.arange(K1), 3 * m), np.repeat(K1 + np.arange(K2), 3)])
-        col = np.concatenate([np.tile(np.arange(3 * m), K1), np.tile(3 * m + np.arange(3), K2)])
+        live, gyros = self.live, self.gyros
+        freq = np.concatenate([np.repeat(np.arange(K1), len(live)),
+                               np.repeat(K1 + np.arange(K2), len(gyros))])
+        col = np.concatenate([np.tile([a * m + j for a, j in live], K1),
+                              np.tile([3 * m + g for g in gyros], K2)])
         return freq.astype(np.int64), col.astype(np.int64)
 
 
@@ -360,24 +377,22 @@ def weight_matrices(terms: RandomPhaseTerms, p_affected: np.ndarray):
 
     m, K1, K2 = terms.affected.size, terms.linear_omega.size, terms.pair_omega.size
     M = terms.n_columns
+    live, gyros = terms.live, terms.gyros
     H = sparse.lil_matrix((M, M), dtype=complex)
     S = np.zeros((2 * M, m))
+    index = {aj: i for i, aj in enumerate(live)}
     for k in range(K1):
-        for a in range(3):
+        for (a, j), c in index.items():
+            S[[k * len(live) + c, M + k * len(live) + c], j] = 1.0
             for b in range(3):
                 w = terms.linear_weight[k, a, b]
-                if w == 0:
-                    continue
-                for j in range(m):
-                    H[(k * 3 + a) * m + j, (k * 3 + b) * m + j] = 2 * p_affected[j] * w
-            for j in range(m):
-                S[[(k * 3 + a) * m + j, M + (k * 3 + a) * m + j], j] = 1.0
-    for g in range(3):
-        for k in range(K2):
-            c = K1 * 3 * m + k * 3 + g
-            if terms.g2[g] >= 0:
-                H[c, c] = 2 * p_affected[terms.g2[g]] * terms.pair_weight[g, k]
-                S[[c, M + c], terms.g2[g]] = 1.0
+                if w != 0 and (b, j) in index:
+                    H[k * len(live) + c, k * len(live) + index[b, j]] = 2 * p_affected[j] * w
+    for k in range(K2):
+        for n, g in enumerate(gyros):
+            c = K1 * len(live) + k * len(gyros) + n
+            H[c, c] = 2 * p_affected[terms.g2[g]] * terms.pair_weight[g, k]
+            S[[c, M + c], terms.g2[g]] = 1.0
     H = H.tocsr()
     G = sparse.bmat([[H.real, H.imag], [-H.imag, H.real]], format="csr")
     return G, S
