@@ -23,6 +23,7 @@ horizontal (radial) variance.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -74,11 +75,16 @@ def budget_sections(run: StudyResult, outputs=None, *, budget_times=None) -> lis
 def write_budget_report(run: StudyResult, folder, outputs=None, *, budget_times=None):
     """Write the error-budget report of ``run`` into ``folder`` (see write_report)."""
     study = run.study
+    origin = "" if study.source.startswith("<") else f", study file {Path(study.source).name}"
     return write_report(f"Error budget: {study.name}",
                         budget_sections(run, outputs, budget_times=budget_times), folder,
                         subtitle=f"{study.description} (model {study.model.name}, mission "
-                                 f"{study.flight.mission.name}, study file "
-                                 f"{Path(study.source).name})")
+                                 f"{study.flight.mission.name}{origin})")
+
+
+def _report(values, unit: str):
+    """SI values in the report unit (outputs without a unit stay as they are)."""
+    return from_si(values, unit) if unit else values
 
 
 def _index(run: StudyResult, t: float) -> int:
@@ -147,13 +153,13 @@ def _growth(run: StudyResult, names) -> Section:
         curves = {}
         for name in members:
             si = output_sigma(run.result, name) if run.units[name] != unit else None
-            values = run.sigma[name] if si is None else from_si(si, unit)
+            values = run.sigma[name] if si is None else _report(si, unit)
             curves[f"{_describe(run, name)} ({name})"] = values
         if title == "horizontal position" and not any(
                 resolve(n, run.study.model).kind == "cep" for n in members):
-            curves["circular error probable (CEP)"] = from_si(
+            curves["circular error probable (CEP)"] = _report(
                 output_sigma(run.result, "cep_nm"), unit)
-        slug = title.replace(" ", "_")
+        slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", title)
         blocks.append(Figure(f"sigma_{slug}", f"{title.capitalize()} errors along the flight",
                              plot_sigma_history(run.result.time, curves, unit,
                                                 f"{run.study.name}: {title} errors",
@@ -186,7 +192,7 @@ def _source_budget(run: StudyResult, name: str, k: int) -> dict[str, float]:
     """Source -> 1-sigma contribution to ``name`` (report units) at index k."""
     if k == _index(run, run.budget_time):
         return {s: v[name] for s, v in run.budget.items()}
-    values = from_si(output_budget(run.result, name, k), run.units[name])
+    values = _report(output_budget(run.result, name, k), run.units[name])
     return {s.name: float(v) for s, v in zip(run.result.sources, values)}
 
 
@@ -195,7 +201,7 @@ def _group_budget(run: StudyResult, name: str, k: int) -> dict[str, float]:
     if k == _index(run, run.budget_time):
         return {g: v[name] for g, v in run.group_budget.items()}
     groups = list(dict.fromkeys(run.groups.values()))
-    values = from_si(output_budget(run.result, name, k, _membership(run, groups)),
+    values = _report(output_budget(run.result, name, k, _membership(run, groups)),
                      run.units[name])
     return {g: float(v) for g, v in zip(groups, values)}
 
@@ -348,7 +354,7 @@ def _allocation(run: StudyResult) -> Section:
     rows = []
     for name, limit, t in run.study.requirements:
         unit = resolve(name, run.study.model).unit
-        base = float(from_si(output_sigma(run.result, name)[_index(run, t)], unit))
+        base = float(_report(output_sigma(run.result, name)[_index(run, t)], unit))
         achieved = alloc["outputs"].get(name, float("nan"))
         rows.append([name, _when(t), float(from_si(limit, unit)), base, achieved, unit,
                      "yes" if achieved <= from_si(limit, unit) * (1 + 1e-6) else "no"])

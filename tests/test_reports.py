@@ -272,6 +272,28 @@ def test_every_figure_has_a_title_axis_labels_with_units_and_a_legend(tmp_path):
     assert "circular error probable (CEP)" in labels     # added beside the position errors
 
 
+def test_state_outputs_are_reported_in_their_units_at_any_budget_time(tmp_path):
+    from covins.covariance.outputs import output_sigma
+    from covins.reports.budget_report import write_budget_report
+    from covins.study import run_study, study_from_dict
+    from covins.units import from_si
+
+    run = run_study(study_from_dict({"study": {
+        "name": "states", "model": "sign3", "mission": "rest-35n-15min", "step": "60 s",
+        "outputs": ["north_ft", "state:gyro_drift.x", "state:accel_bias.x"]}}))
+    folder = write_budget_report(run, tmp_path / "report", budget_times=[300.0])
+    md = markdown_tables((folder / "report.md").read_text())
+    # only gyro drift sources drive the drift state: their root sum of squares at 300 s
+    # is the state's total sigma, which the propagator computes apart from the budget
+    rows = as_dict(md["state:gyro_drift.x: sources of gyro drift"])
+    rss = np.sqrt(sum(float(r["1 sigma (deg/hr)"]) ** 2 for r in rows.values()))
+    k = int(np.argmin(np.abs(run.result.time - 300.0)))
+    assert rss == pytest.approx(
+        from_si(output_sigma(run.result, "state:gyro_drift.x")[k], "deg/hr"), rel=1e-3)
+    assert {"sigma_state_gyro_drift.x.png", "sigma_state_accel_bias.x.png"} <= {
+        p.name for p in (folder / "figures").iterdir()}
+
+
 def _walk(blocks):
     for block in blocks:
         yield block
