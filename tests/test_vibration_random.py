@@ -241,14 +241,15 @@ def test_white_core_noise_step_matches_the_lyapunov_ode():
 
 def test_g_sensitive_terms_leave_only_a_nanoradian_jitter():
     """Closed form int G / (2 pi f)^2 df of a triangle peak (half-width w, height H
-    at f0): H w / (2 pi f0)^2 to O((w/f0)^2); for c130a-psd, the z axis with
-    1 deg/hr/g gives sigma_K sqrt(...) ~ 6e-9 rad."""
+    at f0): H w / (2 pi f0)^2 to O((w/f0)^2), i.e. sum_i A_i^2 / 2 / (2 pi f_i)^2
+    of the c130a tones (1e-3: the peaks' width); for the z axis, 1 deg/hr/g
+    leaves sigma_K sqrt(...) = 6.3e-10 rad, below 1e-9."""
     env = load_environment("c130a-psd")
     tones = load_environment("c130a")
     closed = np.sum(tones.amplitude**2 / 2 / (2 * np.pi * tones.frequency) ** 2, axis=1)
     assert np.allclose(linear_term_jitter(env), closed, rtol=1e-3)
     sigma_k = math.radians(1.0) / 3600 / G0
-    assert sigma_k * math.sqrt(linear_term_jitter(env)[Z]) < 1e-8
+    assert sigma_k * math.sqrt(linear_term_jitter(env)[Z]) < 1e-9     # the documented bound
 
 
 def _write(tmp_path, text):
