@@ -138,7 +138,7 @@ def _histograms(study, cov, finals, outputs) -> Section:
             x = np.linspace(-span, span, 400)
             density = (np.exp(-0.5 * (x / sigma) ** 2) / (sigma * np.sqrt(2 * np.pi))
                        if sigma > 0 else np.zeros_like(x))
-            label = f"covariance: N(0, {sigma:.3g}^2)"
+            label = f"covariance: N(0, ({sigma:.4g} {o.unit})^2)"
         panels.append({"title": f"{o.description} ({o.name})", "unit": o.unit,
                        "values": values, "x": x, "density": density, "label": label})
     return Section("Final errors", [
