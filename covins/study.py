@@ -402,6 +402,12 @@ class StudyResult:
     def final(self) -> dict:
         return {name: float(values[-1]) for name, values in self.sigma.items()}
 
+    @property
+    def at_budget_time(self) -> dict:
+        """Output name -> total 1-sigma at ``budget_time`` (what the budget adds up to)."""
+        at = int(np.argmin(np.abs(self.result.time - self.budget_time)))
+        return {name: float(values[at]) for name, values in self.sigma.items()}
+
 
 def run_study(study: Study, progress=None) -> StudyResult:
     """Propagate the study's covariance with its budget; tabulate in report units."""

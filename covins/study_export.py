@@ -24,6 +24,7 @@ def summary(run: StudyResult) -> dict:
         "units": run.units,
         "outputs": run.final,
         "budget_time_s": run.budget_time,
+        "budget_total": run.at_budget_time,
         "budget": run.budget,
         "group_budget": run.group_budget,
         "groups": run.groups,
@@ -57,19 +58,19 @@ def write_study(run: StudyResult, folder: Path) -> list[Path]:
     table = np.column_stack([run.result.time] + [run.sigma[n] for n in names])
     np.savetxt(folder / "sigma.csv", table, delimiter=",", header=",".join(["time_s"] + names),
                comments="", fmt=["%.3f"] + ["%.10g"] * len(names))
-    final = run.final
+    total = run.at_budget_time        # the budget rows add up to the sigma at the budget time
     with open(folder / "budget.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["source", "group"] + names)
         for source, values in run.budget.items():
             writer.writerow([source, run.groups[source]] + [f"{values[n]:.10g}" for n in names])
-        writer.writerow(["total", ""] + [f"{final[n]:.10g}" for n in names])
+        writer.writerow(["total", ""] + [f"{total[n]:.10g}" for n in names])
     with open(folder / "budget_groups.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["group"] + names)
         for group, values in run.group_budget.items():
             writer.writerow([group] + [f"{values[n]:.10g}" for n in names])
-        writer.writerow(["total"] + [f"{final[n]:.10g}" for n in names])
+        writer.writerow(["total"] + [f"{total[n]:.10g}" for n in names])
     with open(folder / "sensitivity.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["source", "group"] + [f"elasticity {n}" for n in names]

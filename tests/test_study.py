@@ -163,6 +163,22 @@ def test_run_command_writes_sigma_budget_and_summary(tmp_path, capsys):
     assert float(total["alt_ft"]) == pytest.approx(summary["outputs"]["alt_ft"], rel=1e-9)
 
 
+def test_budget_total_row_is_the_sigma_at_the_budget_time(tmp_path, capsys):
+    """With budget_at before the end, budget.csv's total row is the sigma at
+    that time: the root sum of squares of the rows above it (independent
+    sources add in variance), not the end-of-flight sigma."""
+    out = tmp_path / "early"
+    assert main(["run", "c130a-total", "--out", str(out), "--json", "--set", 'study.step="600 s"',
+                 "--set", 'study.budget_at="3600 s"']) == 0
+    summary = json.loads(capsys.readouterr().out)
+    rows = [r.split(",") for r in (out / "budget.csv").read_text().splitlines()]
+    col = rows[0].index("alt_ft")
+    rss = math.sqrt(sum(float(r[col]) ** 2 for r in rows[1:-1]))
+    assert float(rows[-1][col]) == pytest.approx(rss, rel=1e-9)
+    assert float(rows[-1][col]) == pytest.approx(summary["budget_total"]["alt_ft"], rel=1e-9)
+    assert abs(summary["budget_total"]["alt_ft"] / summary["outputs"]["alt_ft"] - 1) > 0.1
+
+
 def test_set_overrides_any_key():
     study = load_study("c130a-total", ['study.step="300 s"', 'sources.off=["gravity"]',
                                       'mission.alignment_heading="45 deg"'])
