@@ -79,10 +79,10 @@ def _deriv(a, b, d, q, pcc, pcs, pss, dcc, dcs, dss):
         dss[j] = 2.0 * d[j] * pss[j] + q[j]
 
 
-_deriv_jit = numba.njit(cache=False)(_deriv)
+_deriv_jit = numba.njit(cache=True)(_deriv)
 
 
-@numba.njit(cache=False)
+@numba.njit(cache=True)
 def _rk4_chunk(h, a, b, d, q, pcc, pcs, pss, record, out_cc, out_ss):
     """RK4 over len(a) // 2 steps; node 2i is the step's start, 2i + 1 its middle.
 

@@ -24,11 +24,12 @@ and (j nu I - A)^{-1} = sum_n A^n / (j nu)^{n+1}, which converges fast since
 
 from __future__ import annotations
 
-from dataclasses import replace
+import dataclasses
 
 import numpy as np
 
-__all__ = ["harmonic_coefficients", "harmonic_step_integral", "oscillatory_phi_b"]
+__all__ = ["harmonic_coefficients", "harmonic_step_integral", "summed_step_integral",
+           "oscillatory_phi_b"]
 
 _LINEAR_IN_F = ("gyro_g", "accel_scale_factor", "accel_misalignment")
 
@@ -81,8 +82,69 @@ def harmonic_step_integral(nu, t0, h, A, phi_a, b) -> np.ndarray:
     return acc * np.exp(jn * t0)[:, None, None]
 
 
+def summed_step_integral(nu, t0, h, A, phi_a, coeff) -> np.ndarray:
+    """2 Re sum_k harmonic_step_integral(nu_k, t0, h, A, phi_a, coeff[:, :, k]), real (N, nc, m).
+
+    The same closed form summed over the harmonics first: with the Neumann
+    series, and A, e^{A h} real,
+
+        2 Re sum_k I_k = sum_{n=0}^{3} A^n (u_n - e^{A h} w_n),
+        u_n = 2 Re sum_k e^{j nu_k (t0 + h)} b_k / (j nu_k)^{n+1},
+        w_n = 2 Re sum_k e^{j nu_k t0} b_k / (j nu_k)^{n+1},
+
+    so the matrix products act on real (N, nc, m) arrays once, not per harmonic.
+
+    Parameters
+    ----------
+    nu : ndarray (M,)
+        Angular frequencies, rad/s.
+    t0, h : ndarray (N,)
+    A, phi_a : ndarray (N, nc, nc)
+    coeff : ndarray (N, M, r, m) complex
+        b_k on the core's velocity and tilt rows (3..8; r = 6), where the
+        vibration enters; the other rows of b_k are zero.
+    """
+    nu = np.asarray(nu, dtype=float)
+    n, M, r, m = coeff.shape
+    nc = A.shape[-1]
+    jn = 1j * nu[None, :]
+    power = (1.0 / jn) ** np.arange(1, 5)[:, None]                 # (4, M)
+    start = np.exp(jn * t0[:, None])
+    # e^{j nu (t0 + h)} as e^{j nu t0} e^{j nu h}: their relative phase stays accurate
+    # when nu t0 is large (u_n - e^{A h} w_n cancels to O(A h))
+    phase = np.stack([start * np.exp(jn * h[:, None]), start], 1)     # (N, 2, M)
+    weights = (phase[:, :, None, :] * power[None, None]).reshape(n, 8, M)  # (N, [u0..u3, w0..w3], M)
+    flat = coeff.reshape(n, M, r * m)
+    sums = 2 * (weights.real @ flat.real - weights.imag @ flat.imag)  # 2 Re sum_k
+    full = np.zeros((n, 2, 4, nc, m))
+    full[:, :, :, 3:3 + r] = sums.reshape(n, 2, 4, r, m)
+    u, w = full[:, 0], full[:, 1]
+    acc = u[:, 3] - phi_a @ w[:, 3]
+    for k in (2, 1, 0):                 # Horner in A
+        acc = A @ acc + (u[:, k] - phi_a @ w[:, k])
+    return acc
+
+
+def _unit_probe(drive):
+    """A three-sample drive with f_s the unit vectors (other fields of sample 0)."""
+    fields = {}
+    for f in dataclasses.fields(drive):
+        value = getattr(drive, f.name)
+        if isinstance(value, np.ndarray) and value.ndim and value.shape[0] == len(drive):
+            fields[f.name] = np.broadcast_to(value[:1], (3,) + value.shape[1:]).copy()
+    fields["f_s"] = np.eye(3)
+    return dataclasses.replace(drive, **fields)
+
+
 def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a) -> np.ndarray:
-    """Additions to phi_b (N, n_c, n_s) from the oscillatory vibration terms."""
+    """Additions to phi_b (N, n_c, n_s) from the oscillatory vibration terms.
+
+    The tone coefficients b_k of every affected column (module docstring) are
+    gathered as one (N, harmonics, rows, columns) array, harmonics without a
+    term left out, and integrated over the step at once. The columns linear in
+    f depend on f alone, so they are the columns at the three unit vectors
+    (one probe) combined with v~_k.
+    """
     from covins.vibration.rectification import PAIRS
 
     env = model.vibration_tones
@@ -90,47 +152,40 @@ def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a) -> np.ndarray:
     K = vt.shape[1] - 1
     layout, nc = model.layout, model.n_core
     n, ns = len(drive), layout.size - nc
-    extra = np.zeros((n, nc, ns))
     A = omega_a / h[:, None, None]
     # only the columns of blocks that see the specific force are affected
+    blocks = [b for b in model.blocks if b.type.name in _LINEAR_IN_F + ("gyro_g2",)]
     affected = np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
-                               for b in model.blocks
-                               if b.type.name in _LINEAR_IN_F + ("gyro_g2",)])
-    where = {int(c): i for i, c in enumerate(affected)}
-    columns: dict[int, np.ndarray] = {}        # harmonic -> (N, nc, affected) complex b_k
-    att, vel = slice(6, 9), slice(3, 6)
-
-    def add(k, rows, cols, value):
-        if k not in columns:
-            columns[k] = np.zeros((n, nc, affected.size), dtype=complex)
-        local = slice(where[cols.start], where[cols.start] + (cols.stop - cols.start))
-        columns[k][:, rows, local] += value
-
-    for block in model.blocks:
-        cols = slice(layout[block.name].start - nc, layout[block.name].stop - nc)
-        name = block.type.name
-        if name == "gyro_g2":
-            for i, (a, b) in enumerate(PAIRS):
-                coef = _product_coefficients(vt, drive.f_s, a, b)          # (N, 2K + 1)
-                for k in range(1, 2 * K + 1):
-                    if np.all(coef[:, k] == 0):
-                        continue
-                    value = -drive.c_sn[:, :, i] * coef[:, k, None]          # (N, 3)
-                    add(k, att, slice(cols.start + i, cols.start + i + 1), value[:, :, None])
-        elif name in _LINEAR_IN_F:
-            for k in range(1, K + 1):
-                if np.all(vt[:, k] == 0):
-                    continue
-                parts = []
-                for part in (vt[:, k].real, vt[:, k].imag):
-                    probe = replace(drive, f_s=np.broadcast_to(part, drive.f_s.shape).copy())
-                    parts.append(block.type.columns(probe))
-                c = parts[0] + 1j * parts[1]                                   # (N, 3, nb)
-                rows = att if block.type.target == "gyro" else vel
-                sign = -1.0 if block.type.target == "gyro" else 1.0
-                add(k, rows, cols, sign * (drive.c_sn @ c))
-    local = np.zeros((n, nc, affected.size))
-    for k, bk in columns.items():
-        local += 2 * harmonic_step_integral(k * w0, t0, h, A, phi_a, bk).real
-    extra[:, :, affected] = local
+                               for b in blocks]).astype(int)
+    g2 = [_product_coefficients(vt, drive.f_s, a, b)[:, 1:] for a, b in PAIRS]  # (N, 2K) each
+    live = np.zeros(2 * K, dtype=bool)           # harmonics with a term (k at index k - 1)
+    for block in blocks:
+        if block.type.name == "gyro_g2":
+            live |= np.any(np.stack(g2) != 0, axis=(0, 1))
+        else:
+            live[:K] |= np.any(vt[:, 1:] != 0, axis=0)
+    index = np.cumsum(live) - 1                   # position of each live harmonic
+    M = int(live.sum())
+    coeff = np.zeros((n, M, 6, affected.size), dtype=complex)    # rows 3..8 of b_k
+    att, vel = slice(3, 6), slice(0, 3)                           # tilt, velocity rows in coeff
+    low = index[:K][live[:K]]                                     # live harmonics k <= K
+    probe = None
+    pos = 0
+    for block in blocks:
+        width = layout[block.name].stop - layout[block.name].start
+        if block.type.name == "gyro_g2":
+            for i, coef in enumerate(g2):
+                coeff[:, :, att, pos + i] = -coef[:, live, None] * drive.c_sn[:, None, :, i]
+        elif low.size:
+            probe = _unit_probe(drive) if probe is None else probe
+            unit = block.type.columns(probe)                              # (3 axes, 3, nb)
+            c = np.einsum("ak,asj->ksj", vt[:, 1:][:, live[:K]], unit)      # (k live, 3, nb)
+            rows, sign = (att, -1.0) if block.type.target == "gyro" else (vel, 1.0)
+            c_sn = sign * drive.c_sn[:, None]
+            coeff[:, low, rows, pos:pos + width] = c_sn @ c.real + 1j * (c_sn @ c.imag)
+        pos += width
+    extra = np.zeros((n, nc, ns))
+    if M:
+        harmonics = np.nonzero(live)[0] + 1
+        extra[:, :, affected] = summed_step_integral(harmonics * w0, t0, h, A, phi_a, coeff)
     return extra
