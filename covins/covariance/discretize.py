@@ -234,7 +234,9 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     terms = _taylor_terms(omega_a)
 
     n, nc = omega_a.shape[:2]
-    noisy = np.asarray(noisy, dtype=int)
+    listed = np.asarray(noisy, dtype=int)          # every noise, in the order of q_cc
+    white = np.intersect1d(np.asarray(white, dtype=int), listed)
+    noisy = np.setdiff1d(listed, white)             # the states their noise drives
     # columns that decay within this chunk (Markov states in motion) take the
     # delta-weighted sums; all others have phi_{i+1}(0) = 1/(i+1)!: phi_1(Omega_a) omega_b.
     decaying = np.nonzero(np.any(delta != 0, axis=0))[0]
@@ -290,16 +292,17 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     c_s = np.transpose(w_noisy, (0, 3, 2, 1)) @ coef                # (N, k, nc, M)
     q_cs = np.zeros_like(phi_b)
     q_cs[:, :, noisy] = np.swapaxes((c_s * (wq * decay_s)[:, :, None, :]).sum(-1), 1, 2)
-    q_cc = (c_s * wq[:, :, None, :]) @ np.swapaxes(c_s, -1, -2)
-    white = np.asarray(white, dtype=int)
-    if white.size:
-        q_cc[:, np.searchsorted(noisy, white)] = _white_noise_integral(
-            powers, inv_fact, b1[:, :, white], b2[:, :, white], nodes, frac,
-            wq[:, np.searchsorted(noisy, white)], h, a1, a2)
-        phi_b[:, :, white] = 0.0       # a white input has no memory
-        q_cs[:, :, white] = 0.0
-        q_ss[:, white] = 0.0
-    return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, noisy)
+    if not white.size:
+        q_cc = (c_s * wq[:, :, None, :]) @ np.swapaxes(c_s, -1, -2)
+        return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, listed)
+    q_cc = np.empty((n, listed.size, nc, nc))
+    q_cc[:, np.searchsorted(listed, noisy)] = (c_s * wq[:, :, None, :]) @ np.swapaxes(c_s, -1, -2)
+    qa, qb = q1[:, white], q2[:, white]
+    wq_white = weights * (qa[..., None] + (qb - qa)[..., None] * frac) * h[:, None, None]
+    q_cc[:, np.searchsorted(listed, white)] = _white_noise_integral(
+        powers, inv_fact, b1[:, :, white], b2[:, :, white], nodes, frac, wq_white, h, a1, a2)
+    phi_b[:, :, white] = 0.0           # a white input has no memory (q_ss, q_cs stay 0)
+    return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, listed)
 
 
 def _white_noise_integral(powers, inv_fact, b1, b2, nodes, frac, wq, h, a1, a2) -> np.ndarray:
@@ -322,8 +325,10 @@ def _white_noise_integral(powers, inv_fact, b1, b2, nodes, frac, wq, h, a1, a2) 
     terms = powers.shape[1] - 1
     # e^{s Omega_a} b(s) = sum_i s^i / i! (Omega_a^i b1 + frac(s) Omega_a^i (b2 - b1))
     taylor = nodes[None, :] ** np.arange(terms + 1)[:, None] * inv_fact[:terms + 1, None]
-    g = (np.einsum("nijc,im->ncjm", powers @ b1[:, None], taylor)
-         + np.einsum("nijc,im->ncjm", powers @ (b2 - b1)[:, None], taylor) * frac)  # (N, k, nc, M)
+    w = powers @ np.concatenate([b1, b2 - b1], axis=-1)[:, None]        # (N, T+1, nc, 2k)
+    w = np.transpose(w, (0, 3, 2, 1)) @ taylor                           # (N, 2k, nc, M)
+    k = b1.shape[-1]
+    g = w[:, :k] + w[:, k:] * frac                                       # (N, k, nc, M)
     moving = np.nonzero(np.any(a1 != a2, axis=(1, 2)))[0]
     if moving.size:
         g[moving] = _moving_responses(h[moving], a1[moving], a2[moving], b1[moving],
