@@ -300,7 +300,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the covariance vs Monte Carlo report into OUT/report/")
     p.set_defaults(run=_cmd_mc)
 
-    p = sub.add_parser("study", help="a whole study as one report: c130a, the seed's chapter IV")
+    p = sub.add_parser(
+        "study", help="a whole study as one report: c130a, the seed's chapter IV",
+        description="The seed's chapter IV as one report: core validation (Figs. 10-15), "
+                    "15-minute vibration per phase model beside Table 11, the whole flight "
+                    "with all sources against vibration alone (Figs. 26-37), error budgets "
+                    "at the end of the cruise and of the flight, and a Monte Carlo "
+                    "cross-check. Writes OUT/report.html, OUT/report.md, OUT/figures/ and "
+                    "OUT/summary.json; the folder is replaced whole at the end, so an error "
+                    "or an interruption leaves the previous report in place.")
     p.add_argument("name", choices=("c130a",), help="the study report to build")
     p.add_argument("--out", default="results/c130a-study",
                    help="output folder, replaced whole (default results/c130a-study)")

@@ -60,12 +60,13 @@ FLIGHT_OUTPUTS = ("north_ft", "east_ft", "radial_ft", "alt_ft", "vel_e_fps", "ve
 BUDGET_OUTPUTS = ("cep_nm", "cep_rate_nmph", "radial_nm", "alt_ft", "vel_e_fps", "vel_n_fps",
                   "azimuth_arcmin")
 PHASE_MODELS = ("fixed", "uniform", "diffusing")
-#: Which states the seed plotted for each single initial error (Figs. 10-15).
+#: Which states the seed plotted after each single initial error (its Figs. 10-15;
+#: the figure numbers are the validation study's ``figure`` keys).
 _VALIDATION_PLOTS = {
-    "core.lat": ("Figs. 10, 11", ("core.tilt_n", "core.lat")),
-    "core.tilt_n": ("Fig. 12", ("core.lon", "core.tilt_e")),
-    "core.tilt_u": ("Fig. 13", ("core.lon", "core.tilt_e")),
-    "core.vel_e": ("Figs. 14, 15", ("core.lat", "core.vel_e")),
+    "core.lat": ("core.tilt_n", "core.lat"),
+    "core.tilt_n": ("core.lon", "core.tilt_e"),
+    "core.tilt_u": ("core.lon", "core.tilt_e"),
+    "core.vel_e": ("core.lat", "core.vel_e"),
 }
 STAGES = ("core validation", "vibration 15 min: exact covariance",
           "vibration 15 min: sinusoidal-series Monte Carlo", "vibration 15 min: integrated effect",
@@ -88,8 +89,9 @@ class Sizing:
     seed: int = 0
     executor: str = "local"
     quick: bool = False
-    flight_step: float = 2.0          # Monte Carlo integration step of the whole flight, s
+    flight_step: float = 2.0           # Monte Carlo integration step of the whole flight, s
     flight_output_step: float = 300.0  # its statistics every this many seconds
+    flight_report_step: float = 10.0   # covariance output grid of the whole flight, s
 
     def __post_init__(self) -> None:
         if self.runs < 2:
@@ -182,11 +184,14 @@ def run_c130a_study(sizing: Sizing = Sizing(), progress: StudyProgress | None = 
             step=1.0, output_step=60.0))
         integrated = timed(STAGES[3], _integrated_effect)
         outputs = list(dict.fromkeys(BUDGET_OUTPUTS + FLIGHT_OUTPUTS))
-        total_set = flight_set + [f"study.outputs={json.dumps(outputs)}"]
+        # the whole flight reported every 10 s (and at every segment end): plots need no
+        # more, and the exact CEP of each output time is the dearest output to evaluate
+        grid = [f'study.step="{sizing.flight_report_step:g} s"']
+        total_set = flight_set + grid + [f"study.outputs={json.dumps(outputs)}"]
         total = timed(STAGES[4], lambda: run_study(load_study("c130a-total", total_set),
                                                    progress=progress))
-        vib_flight = timed(STAGES[5], lambda: run_study(load_study("c130a-vibration", flight_set),
-                                                        progress=progress))
+        vib_flight = timed(STAGES[5], lambda: run_study(
+            load_study("c130a-vibration", flight_set + grid), progress=progress))
         flight_mc = timed(STAGES[6], lambda: _monte_carlo(
             "c130a-total", flight_set, sizing, scratch / "flight", progress, series=False,
             step=sizing.flight_step, output_step=sizing.flight_output_step))
@@ -252,7 +257,9 @@ def _monte_carlo(name: str, overrides: list[str], sizing: Sizing, folder: Path, 
     from covins.montecarlo.check import check_study
     from covins.montecarlo.runner import McSpec
 
-    batch = max(1, -(-sizing.runs // 10))
+    # the whole flight costs most per batch (the model along the trajectory), the series
+    # per run (1 kHz): few large batches for the one, ten for the other's progress
+    batch = max(1, -(-sizing.runs // (10 if series else 4)))
     spec = McSpec(name, tuple(overrides), sizing.runs, sizing.seed, step, output_step, batch,
                   "linear", "series" if series else "equivalent")
     return check_study(spec, folder, sizing.executor, False, progress)
@@ -431,11 +438,12 @@ def _validation_section(study: C130aStudy, numbers: dict):
         "Schuler (84.4 min), Foucault and 24-hour modes show undisturbed.",
     ]
     for case in v.cases:
-        if case.state not in _VALIDATION_PLOTS:
+        if not case.figure or case.state not in _VALIDATION_PLOTS:
             continue
-        figs, states = _VALIDATION_PLOTS[case.state]
+        states = _VALIDATION_PLOTS[case.state]
         blocks.append(Figure(f"validation_{case.state.split('.')[1]}",
-                             f"Seed {figs}: {', '.join(_state_label(s) for s in states)} after "
+                             f"Seed {case.figure}: {', '.join(_state_label(s) for s in states)} "
+                             "after "
                              f"an initial {case.name} error",
                              _plot_responses(study, case, states)))
     states = [s.name for s in v.runs[0].model.layout.states[:9]]
@@ -464,7 +472,7 @@ def _plot_responses(study: C130aStudy, case, states):
     from covins.reports.document import new_figure
 
     runs = study.validation.runs
-    fig = new_figure(9.0, 5.2)
+    fig = new_figure(8.5, 4.4)
     axes = fig.subplots(len(states), len(runs), squeeze=False)
     for j, run in enumerate(runs):
         times, responses = study.responses[run.name]
@@ -625,7 +633,7 @@ def _plot_vibration(study: C130aStudy):
     from covins.reports.document import new_figure
 
     names = ("north_ft", "east_ft", "radial_ft")
-    fig = new_figure(10.0, 3.8)
+    fig = new_figure(9.5, 3.4)
     axes = fig.subplots(1, len(names), squeeze=False)[0]
     mc = study.series
     sigma = mc.moments.std
@@ -715,7 +723,7 @@ def _plot_flight(study: C130aStudy, title: str, names):
 
     total, vib = study.total, study.vibration_flight
     idx = np.unique(np.linspace(0, len(vib.result.time) - 1, 400).round().astype(int))
-    fig = new_figure(10.0, 3.6)
+    fig = new_figure(9.5, 3.3)
     axes = fig.subplots(1, len(names), squeeze=False)[0]
     for ax, name in zip(axes, names):
         unit = total.units[name]
