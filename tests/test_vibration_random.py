@@ -106,6 +106,40 @@ def test_product_intensity_matches_synthesised_gaussian_vibration():
         1 + 0.64 * math.cos(math.radians(40)), rel=1e-12)
 
 
+def test_tones_alongside_add_the_tone_times_random_intensity():
+    """Fixed tones at 51 Hz on x and z (2 and 3 m/s^2, phases 0.3 and 1.4 rad)
+    with the coherent random part: the low-frequency density of v_x v_z is
+    q_u + q_tr, q_tr = 1/4 [A_x^2 G_zz + A_z^2 G_xx + 2 A_x A_z Re(e^{j (a_x - a_z)} G_xz)]
+    at 51 Hz.
+
+    Reference: synthesised records (as above) plus the deterministic tones,
+    the periodogram of the total product below 0.5 Hz (3840 estimates, 4 sigma).
+    Here the tones double q_u, and the phase term alone (fixed against
+    independent phases) is 20 % of it, five times the tolerance.
+    """
+    from covins.vibration.environment import ToneEnvironment
+
+    tones = ToneEnvironment("tone", np.array([51.0]), np.array([[2.0], [0.0], [3.0]]),
+                            phase=np.array([[0.3], [0.0], [1.4]]))
+    env = dataclasses.replace(_environment(0.8, math.radians(20)), tones=tones)
+    q = pair_intensities(env, "fixed")[1]                  # the Y gyro's pair (x, z)
+    assert q / product_intensity(env, X, Z) > 1.9
+    assert q / pair_intensities(env, "uniform")[1] > 1.15
+    rng = np.random.default_rng(np.random.SeedSequence(5))
+    fs, n, records = 1024.0, 65536, 120
+    t = np.arange(n) / fs
+    T = tones.amplitude[:, :1] * np.cos(2 * np.pi * 51.0 * t + tones.phase[:, :1])
+    root = _spectral_root(env, fs, n)
+    bins = np.arange(1, int(0.5 * n / fs) + 1)
+    estimates = []
+    for _ in range(records):
+        v = _synthesise(root, rng, n) + T
+        u = v[X] * v[Z]
+        estimates.append(np.abs(np.fft.rfft(u - u.mean())[bins] / fs) ** 2 / (n / fs))
+    estimates = np.concatenate(estimates)
+    assert np.mean(estimates) == pytest.approx(q, rel=4 / math.sqrt(estimates.size))
+
+
 @pytest.mark.parametrize("tabulated", [False, True])
 def test_product_intensity_is_the_integral_of_the_isserlis_autocovariance(tabulated):
     """q_u = int [R_xx R_zz + R_xz R_zx] dtau with R from the two-sided spectra by
@@ -133,7 +167,8 @@ def test_product_intensity_is_the_integral_of_the_isserlis_autocovariance(tabula
 
 def test_piecewise_linear_spectra_give_the_hand_closed_forms():
     """Trapezoid x band (20-300 Hz, 1 Hz edges, level S) with itself, coherent:
-    R(0) = 281 S, q = 1/2 int G^2 (1 + gamma^2 cos 2 theta) = S^2 (280 + 2/3) (1 + cos 2 theta) / 2."""
+    R(0) = 281 S cos theta and q = 1/2 int G^2 (1 + gamma^2 cos 2 theta)
+    = S^2 (280 + 2/3) (1 + cos 2 theta) / 2."""
     S = 0.02
     f, s = _band(20.0, 300.0, S)
     for theta in (0.0, 0.6, math.pi / 2):
@@ -382,7 +417,8 @@ def test_white_core_noise_in_a_turn_matches_the_lyapunov_ode(tmp_path):
                        max_step=1.0, max_angle=0.01)
 
     # RK4 steps of <= 0.005 s ending on every phase boundary (F has kinks there)
-    edges = sorted({0.0, 30.0, 60.0} | {p.t0 for p in flight.phases} | {p.t1 for p in flight.phases})
+    edges = sorted({0.0, 30.0, 60.0} | {p.t0 for p in flight.phases}
+                   | {p.t1 for p in flight.phases})
     grid = np.unique(np.concatenate([np.linspace(a, b, int(np.ceil((b - a) / 0.005)) + 1)
                                      for a, b in zip(edges[:-1], edges[1:]) if b > a]))
     t, h = grid[:-1], np.diff(grid)

@@ -58,10 +58,10 @@ vanish) and leave only a bounded attitude jitter, of variance
 sigma_K^2 int_0^inf G_aa(f) / (2 pi f)^2 df (:func:`linear_term_jitter`):
 for the C-130A PSD (z axis) and 1 deg/hr/g, 6e-10 rad (the SIGN-III's
 g-sensitivities: 1.3e-10 rad; its static-g x vibration terms sigma_D g: 4e-11
-rad), nothing next to the rectified terms. Left out as well: the colour of S_u below the PSD's bandwidth (the
-white equivalent is off by terms of relative order tau_c / t, tau_c ~ 1 /
-bandwidth, and (omega_nav tau_c)^2), and everything beyond second-order
-statistics (n = D u is not Gaussian).
+rad), nothing next to the rectified terms. Left out as well: the colour of
+S_u below the PSD's bandwidth (the white equivalent is off by terms of
+relative order tau_c / t, tau_c ~ 1 / bandwidth, and (omega_nav tau_c)^2),
+and everything beyond second-order statistics (n = D u is not Gaussian).
 """
 
 from __future__ import annotations
