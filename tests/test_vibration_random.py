@@ -445,3 +445,20 @@ def test_white_core_noise_in_a_turn_matches_the_lyapunov_ode(tmp_path):
             out[round(grid[k + 1])] = P.copy()
     for i, k in enumerate((30, 60)):
         assert np.allclose(np.diag(result.core_cov[i]), np.diag(out[k]), rtol=1e-8, atol=0)
+
+
+def test_the_documented_example_file_loads(tmp_path):
+    """The annotated example of docs/vibration.md loads as written: R_xx(0) =
+    int G_xx = 0.002 g^2/Hz x (30 / 2 + 250 + 1 / 2) Hz (trapezoid table), the
+    cross-spectrum and the bandwidth as stated."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "docs" / "vibration.md").read_text()
+    section = text[text.index("### File format"):]
+    path = tmp_path / "example.toml"
+    path.write_text(re.search(r"```toml\n(.*?)```", section, re.S).group(1))
+    env = load_environment(str(path))
+    assert zero_lag_covariance(env)[X, X] == pytest.approx(0.002 * G0**2 * 265.5, rel=1e-12)
+    assert (env.bandwidth, env.cross[1].coherence[0]) == (500.0, 0.6)
+    assert env.cross[1].phase[0] == pytest.approx(math.radians(30), rel=1e-12)
