@@ -66,3 +66,26 @@ def test_a_tone_above_the_fitted_bandwidth_is_refused():
     fit = fit_shaping_filters(F, TRUE, [51, 102])
     with pytest.raises(InputError, match="above the fitted filters' bandwidth"):
         fit.check_tone(918.0)
+
+
+def test_an_environment_axis_is_fitted_up_to_its_stated_bandwidth():
+    """The x table of a PSD environment made from two known filters (to 600 Hz,
+    stated bandwidth 400 Hz): the fit below 400 Hz recovers the generating PSD
+    (reference: the filters' closed-form PSD), keeps 400 Hz as its bandwidth
+    and refuses a tone above it; tones above a stated bandwidth are refused
+    when the environment is built."""
+    from covins.vibration.environment import PsdEnvironment, ToneEnvironment
+    from covins.vibration.psd import fit_environment
+
+    empty = np.zeros(0)
+    env = PsdEnvironment("fit", (F, empty, empty), (TRUE, empty, empty), bandwidth=400.0)
+    fit = fit_environment(env, 0, [51, 102, 153])
+    below = F[F <= 400.0]
+    assert fit.bandwidth == 400.0
+    assert np.allclose(fit.psd(below), TRUE[F <= 400.0], rtol=1e-3)
+    with pytest.raises(InputError, match=r"above the fitted filters' bandwidth \(400 Hz\)"):
+        fit.check_tone(459.0)
+    tones = ToneEnvironment("t", np.array([51.0, 459.0]), np.ones((3, 2)))
+    with pytest.raises(InputError, match="a tone at 459 Hz lies above the stated bandwidth"):
+        PsdEnvironment("fit", (F, empty, empty), (TRUE, empty, empty), tones=tones,
+                       bandwidth=400.0)

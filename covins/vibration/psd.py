@@ -23,7 +23,7 @@ import numpy as np
 from covins.errors import InputError
 
 __all__ = ["check_psd", "equivalent_tones", "ShapingFit", "fit_shaping_filters",
-           "filter_psd"]
+           "filter_psd", "fit_environment"]
 
 
 def check_psd(frequency, psd, coherence=None) -> None:
@@ -142,3 +142,30 @@ def fit_shaping_filters(frequency, psd, centres, zetas=(0.005, 0.01, 0.02, 0.05,
     positive = s > 0
     error = float(np.sqrt(np.mean(np.log(fit[positive] / s[positive]) ** 2)))
     return ShapingFit(systems, params, error, float(f[-1]))
+
+
+def fit_environment(env, axis: int, centres, zetas=(0.005, 0.01, 0.02, 0.05, 0.1, 0.3)
+                    ) -> ShapingFit:
+    """Shaping filters for one sensor axis of a PSD environment.
+
+    Fits the axis's table up to the environment's stated bandwidth
+    (``[shaping] bandwidth``; the whole table without one), which the returned
+    fit keeps as its ``bandwidth`` (so :meth:`ShapingFit.check_tone` refuses
+    tones above it).
+
+    Parameters
+    ----------
+    env : covins.vibration.environment.PsdEnvironment
+    axis : int
+        0, 1, 2 for the sensor axes x, y, z.
+    centres : array_like
+        Candidate filter centres, Hz.
+    """
+    f = np.asarray(env.frequency[axis], dtype=float)
+    s = np.asarray(env.density[axis], dtype=float)
+    if f.size == 0:
+        raise InputError(f"axis {'xyz'[axis]} has no PSD table to fit", key="psd")
+    top = env.bandwidth if env.bandwidth is not None else float(f[-1])
+    keep = f <= top
+    fit = fit_shaping_filters(f[keep], s[keep], centres, zetas)
+    return ShapingFit(fit.systems, fit.params, fit.rms_log_error, float(top))
