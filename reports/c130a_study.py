@@ -368,13 +368,13 @@ def _peaks(run, response: np.ndarray) -> dict:
 
 def _mc_numbers(mc) -> dict:
     outputs = {}
-    for name, unit in zip(mc.names, mc.units):
+    for o, (name, unit) in enumerate(zip(mc.names, mc.units)):
         c = mc.check[name]
         outputs[name] = {"unit": unit, "std": _to(c["std"], unit),
                          "std_ci": [_to(v, unit) for v in c["std_ci"]],
                          "cov_sigma": _to(c["cov_sigma"], unit), "mean": _to(c["mean"], unit),
                          "ratio": c["ratio"], "ratio_ci": list(c["ratio_ci"]),
-                         "pass": c["pass"]}
+                         "pass": c["pass"], "kurtosis": float(mc.moments.kurtosis[-1, o])}
     return {"study": mc.study.name, "runs": mc.moments.count, "seed": mc.spec.seed,
             "final_time_s": float(mc.times[-1]), "vibration": mc.spec.vibration,
             "kurtosis_corrected": mc.kurtosis_corrected, "outputs": outputs}
@@ -719,6 +719,7 @@ def _cell(value):
 
 
 def _plot_flight(study: C130aStudy, title: str, names):
+    from covins.covariance.outputs import resolve
     from covins.reports.document import new_figure
 
     total, vib = study.total, study.vibration_flight
@@ -727,20 +728,22 @@ def _plot_flight(study: C130aStudy, title: str, names):
     axes = fig.subplots(1, len(names), squeeze=False)[0]
     for ax, name in zip(axes, names):
         unit = total.units[name]
-        th = total.result.time / 3600
-        ax.semilogy(th, np.maximum(total.sigma[name], 1e-12), lw=1.3, label="all sources")
-        ax.semilogy(vib.result.time / 3600, np.maximum(vib.sigma[name], 1e-12), lw=1.1,
-                    label="g^2 terms with vibration")
-        alone = [_vibration_only(vib, name, int(k)) for k in idx]
-        ax.semilogy(vib.result.time[idx] / 3600, np.maximum(alone, 1e-12), lw=1.1,
-                    label="vibration alone")
-        ax.set_title(name, fontsize=9)
+        alone = np.array([_vibration_only(vib, name, int(k)) for k in idx])
+        curves = ((total.result.time, total.sigma[name], "all sources"),
+                  (vib.result.time, vib.sigma[name], "g^2 terms with vibration"),
+                  (vib.result.time[idx], alone, "vibration alone"))
+        for t, values, label in curves:
+            keep = (t > 0) & (np.asarray(values) > 0)
+            ax.semilogy(t[keep] / 3600, np.asarray(values)[keep], lw=1.2, label=label)
+        # three decades below where vibration alone ends: the early start-up is off-scale
+        ax.set_ylim(bottom=10.0 ** (math.floor(math.log10(max(alone[-1], 1e-300))) - 3))
+        ax.set_title(resolve(name, total.study.model).description, fontsize=9)
         ax.set_xlabel("time (h)", fontsize=8)
         ax.set_ylabel(f"1 sigma ({unit})", fontsize=8)
-        ax.set_xlim(0, th[-1])
+        ax.set_xlim(0, total.result.time[-1] / 3600)
         ax.tick_params(labelsize=8)
         ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=7, loc="lower right")
+    axes[0].legend(fontsize=7, loc="center right")
     fig.suptitle(f"C-130A flight, {title}")
     return fig
 
@@ -778,13 +781,21 @@ def _mc_section(study: C130aStudy, numbers: dict):
     from covins.reports.mc_report import mc_sections
 
     mc, outcome = numbers["monte_carlo"], study.flight_mc
+    heavy = {n: v["kurtosis"] for n, v in mc["outputs"].items() if v["kurtosis"] > 4}
     intro = (
         f"An independent Monte Carlo of `c130a-total` ({mc['runs']} runs, seed {mc['seed']}, "
         f"RK4 at {study.sizing.flight_step:g} s, statistics every "
         f"{study.sizing.flight_output_step:g} s; `covins.montecarlo`) shares the model "
         "definition but none of the covariance numerics: the seed's SOFE ensembles, with "
-        "more runs. With several correlated outputs tested at 95 %, one or two outside "
-        "their interval happen by chance; `--runs N` narrows the intervals.")
+        "more runs. With ten correlated outputs tested at 95 %, one or two outside their "
+        "interval happen by chance; `--runs N` narrows the intervals.")
+    if heavy:
+        intro += (" The chi-square interval assumes Gaussian errors; the sample kurtosis of "
+                  "the final errors (3 for a Gaussian) is "
+                  + ", ".join(f"{v:.2g} for {n}" for n, v in heavy.items())
+                  + ": the alignment heading is uniformly random, so some errors are a "
+                    "mixture of Gaussians with heavier tails, and for those the interval is "
+                    "too narrow.")
     return _section("Monte Carlo cross-check of the total",
                     [intro] + mc_sections(outcome.study, outcome.cov, outcome.batches,
                                           outcome.check, level=outcome.level,
