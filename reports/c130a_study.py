@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -437,9 +438,8 @@ def _validation_section(study: C130aStudy, numbers: dict):
         "sqrt(R / 2g), about 570 s) and drags the horizontal channels along; with it, the "
         "Schuler (84.4 min), Foucault and 24-hour modes show undisturbed.",
     ]
-    for case in v.cases:
-        if not case.figure or case.state not in _VALIDATION_PLOTS:
-            continue
+    plotted = [c for c in v.cases if c.figure and c.state in _VALIDATION_PLOTS]
+    for case in sorted(plotted, key=lambda c: int(re.search(r"\d+", c.figure).group())):
         states = _VALIDATION_PLOTS[case.state]
         blocks.append(Figure(f"validation_{case.state.split('.')[1]}",
                              f"Seed {case.figure}: {', '.join(_state_label(s) for s in states)} "
@@ -742,7 +742,7 @@ def _plot_flight(study: C130aStudy, title: str, names):
         ax.set_ylabel(f"1 sigma ({unit})", fontsize=8)
         ax.set_xlim(0, total.result.time[-1] / 3600)
         ax.tick_params(labelsize=8)
-        ax.grid(alpha=0.3, which="both")
+        ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, loc="center right")
     fig.suptitle(f"C-130A flight, {title}")
     return fig

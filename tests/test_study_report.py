@@ -80,6 +80,9 @@ def test_quick_study_report_has_every_seed_part_with_its_seed_reference(quick):
         assert m, f"section {title!r} missing or without its seed reference"
         assert ref in m.group(1), (title, m.group(1))
         assert f"<h2>{title}</h2>" in html
+    for seed_figure in ("Figs. 10, 11", "Fig. 12", "Fig. 13", "Figs. 14, 15"):
+        assert re.search(rf"^\*Figure \d+: Seed {re.escape(seed_figure)}:", md, flags=re.M), \
+            seed_figure
     for fig in re.findall(r"\(figures/([^)]+\.png)\)", md):
         png = folder / "figures" / fig
         assert png.is_file() and png.stat().st_size > 5000, png
