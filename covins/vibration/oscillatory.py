@@ -136,39 +136,26 @@ def _unit_probe(drive):
     return dataclasses.replace(drive, **fields)
 
 
-def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a) -> np.ndarray:
-    """Additions to phi_b (N, n_c, n_s) from the oscillatory vibration terms.
-
-    The tone coefficients b_k of every affected column (module docstring) are
-    gathered as one (N, harmonics, rows, columns) array, harmonics without a
-    term left out, and integrated over the step at once. The columns linear in
-    f depend on f alone, so they are the columns at the three unit vectors
-    (one probe) combined with v~_k.
-    """
+def _tone_columns(model, blocks, vt, drive, live=None):
+    """b_k (N, M, 6, m) on the velocity and tilt rows for the live harmonics
+    (a boolean mask over k = 1..2K; None: those with a term in ``drive``)."""
     from covins.vibration.rectification import PAIRS
 
-    env = model.vibration_tones
-    vt, w0 = harmonic_coefficients(env)
     K = vt.shape[1] - 1
-    layout, nc = model.layout, model.n_core
-    n, ns = len(drive), layout.size - nc
-    A = omega_a / h[:, None, None]
-    # only the columns of blocks that see the specific force are affected
-    blocks = [b for b in model.blocks if b.type.name in _LINEAR_IN_F + ("gyro_g2",)]
-    affected = np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
-                               for b in blocks]).astype(int)
+    layout, n = model.layout, len(drive)
     g2 = [_product_coefficients(vt, drive.f_s, a, b)[:, 1:] for a, b in PAIRS]  # (N, 2K) each
-    live = np.zeros(2 * K, dtype=bool)           # harmonics with a term (k at index k - 1)
-    for block in blocks:
-        if block.type.name == "gyro_g2":
-            live |= np.any(np.stack(g2) != 0, axis=(0, 1))
-        else:
-            live[:K] |= np.any(vt[:, 1:] != 0, axis=0)
+    if live is None:
+        live = np.zeros(2 * K, dtype=bool)       # harmonics with a term (k at index k - 1)
+        for block in blocks:
+            if block.type.name == "gyro_g2":
+                live |= np.any(np.stack(g2) != 0, axis=(0, 1))
+            else:
+                live[:K] |= np.any(vt[:, 1:] != 0, axis=0)
     index = np.cumsum(live) - 1                   # position of each live harmonic
-    M = int(live.sum())
-    coeff = np.zeros((n, M, 6, affected.size), dtype=complex)    # rows 3..8 of b_k
-    att, vel = slice(3, 6), slice(0, 3)                           # tilt, velocity rows in coeff
-    low = index[:K][live[:K]]                                     # live harmonics k <= K
+    width_all = sum(layout[b.name].stop - layout[b.name].start for b in blocks)
+    coeff = np.zeros((n, int(live.sum()), 6, width_all), dtype=complex)
+    att, vel = slice(3, 6), slice(0, 3)           # tilt, velocity rows in coeff
+    low = index[:K][live[:K]]                     # live harmonics k <= K
     probe = None
     pos = 0
     for block in blocks:
@@ -184,8 +171,126 @@ def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a) -> np.ndarray:
             c_sn = sign * drive.c_sn[:, None]
             coeff[:, low, rows, pos:pos + width] = c_sn @ c.real + 1j * (c_sn @ c.imag)
         pos += width
+    return coeff, live
+
+
+def slaved_response(nu, t, A, dA, b, db, d2b) -> np.ndarray:
+    """y(t) = 2 Re sum_k p_k(t) e^{j nu_k t}, real (N, nc, m): the particular solution
+    of x' = A(t) x + 2 Re sum_k b_k(t) e^{j nu_k t} that follows the slow coefficients.
+
+    p_k solves p' = (A - j nu) p + b, i.e. L p = b - p' with L = j nu I - A(t);
+    iterating once from p = L^{-1} b, with (L^{-1})' = L^{-1} A' L^{-1},
+
+        p = L^{-1} b - L^{-2} b' - L^{-2} A' L^{-1} b + L^{-3} b'' + ...,
+
+    each term a relative (rate / nu) ~ 1e-3..1e-4 smaller than the one before
+    (left out: A' b', A'' b, b''', of relative order (rate / nu)^3),
+    L^{-m} = sum_n C(n + m - 1, n) A^n / (j nu)^{n+m} (to (j nu)^-4 in all). Over a step the oscillatory response from rest is
+    then exactly y(t1) - Phi(t1, t0) y(t0), whatever b and A do inside it.
+
+    Parameters
+    ----------
+    nu : ndarray (M,)
+    t : ndarray (N,)
+    A, dA : ndarray (N, nc, nc)
+        The core block and its time derivative at t.
+    b, db, d2b : ndarray (N, M, 6, m) complex
+        b_k and its first and second time derivatives on the velocity and
+        tilt rows (3..8).
+    """
+    n, M, r, m = b.shape
+    nc = A.shape[-1]
+    jn = 1j * np.asarray(nu, dtype=float)[None, :]
+    weights = np.exp(jn * t[:, None])[:, None, :] * ((1.0 / jn) ** np.arange(1, 5)[:, None])[None]
+
+    def sums(x):                # S_q = 2 Re sum_k e^{j nu_k t} x_k / (j nu_k)^q, q = 1..4
+        flat = x.reshape(n, M, r * m)
+        out = np.zeros((n, 4, nc, m))
+        out[:, :, 3:3 + r] = (2 * (weights.real @ flat.real - weights.imag @ flat.imag)
+                              ).reshape(n, 4, r, m)
+        return out
+
+    Sb, Sd, S2 = sums(b), sums(db), sums(d2b)
+    y = Sb[:, 3]
+    for q in (2, 1, 0):                                   # L^{-1} b: sum_n A^n S_{n+1}
+        y = A @ y + Sb[:, q]
+    y -= Sd[:, 1] + 2 * (A @ Sd[:, 2]) + 3 * (A @ (A @ Sd[:, 3]))   # L^{-2} b'
+    y -= dA @ Sb[:, 2] + dA @ (A @ Sb[:, 3]) + 2 * (A @ (dA @ Sb[:, 3]))   # L^{-2} A' L^{-1} b
+    y += S2[:, 2] + 3 * (A @ S2[:, 3])                                       # L^{-3} b''
+    return y
+
+
+#: Time step of the central differences for b' and A', s.
+_DELTA = 1e-3
+
+
+def _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a) -> np.ndarray:
+    """y(t1) - phi_a y(t0) per step (see :func:`slaved_response`), with y at each
+    step end from the step's own flight phase (one-sided at phase boundaries)."""
+    from covins.models.core import core_dynamics
+
+    n = t0.size
+    starts = np.array([p.t0 for p in flight.phases])
+    ph = np.clip(np.searchsorted(starts, t0 + 0.5 * h, side="right") - 1, 0, len(starts) - 1)
+    keys = np.column_stack([np.concatenate([ph, ph]), np.concatenate([t0, t0 + h])])
+    points, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    y = None
+    for p in np.unique(points[:, 0]).astype(int):
+        sel = np.nonzero(points[:, 0] == p)[0]
+        t = points[sel, 1]
+        # central differences about c, inside the flight; Taylor back to t (c = t
+        # except within _DELTA of the flight's ends)
+        c = np.clip(t, _DELTA, flight.duration - _DELTA)
+        drives = [model.drive(flight.sample(x, phase=p)) for x in (c - _DELTA, c, c + _DELTA)]
+        cols = [_tone_columns(model, blocks, vt, d) for d in drives]
+        live = cols[0][1] | cols[1][1] | cols[2][1]
+        b_lo, b_c, b_hi = (_tone_columns(model, blocks, vt, d, live)[0] for d in drives)
+        A_lo, A_c, A_hi = (core_dynamics(d, model.earth, model.baro) for d in drives)
+        s = (t - c)[:, None, None]
+        s4 = s[..., None]
+        db, d2b = (b_hi - b_lo) / (2 * _DELTA), (b_hi - 2 * b_c + b_lo) / _DELTA**2
+        dA, d2A = (A_hi - A_lo) / (2 * _DELTA), (A_hi - 2 * A_c + A_lo) / _DELTA**2
+        part = slaved_response((np.nonzero(live)[0] + 1) * w0, t, A_c + dA * s + d2A * s**2 / 2,
+                               dA + d2A * s, b_c + db * s4 + d2b * s4**2 / 2, db + d2b * s4,
+                               d2b)
+        if y is None:
+            y = np.zeros((points.shape[0],) + part.shape[1:])
+        y[sel] = part
+    return y[inverse[n:]] - phi_a @ y[inverse[:n]]
+
+
+def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a, flight=None) -> np.ndarray:
+    """Additions to phi_b (N, n_c, n_s) from the oscillatory vibration terms.
+
+    The tone coefficients b_k of every affected column (module docstring) are
+    gathered as one (N, harmonics, rows, columns) array, harmonics without a
+    term left out, and integrated over the step at once. The columns linear in
+    f depend on f alone, so they are the columns at the three unit vectors
+    (one probe) combined with v~_k.
+
+    With ``flight`` (the :class:`~covins.profile.Flight` of the steps) the
+    coefficients are not held at their mid-step value ``drive``: the response
+    is y(t1) - phi_a y(t0) from the slowly varying particular solution at the
+    step ends (:func:`slaved_response`), exact also where C_s^n and fbar turn
+    within the step (turns, pull-ups), where the mid-step value is off by
+    O(|b'| h / nu) per step, adding up over steps of whole periods.
+    """
+    env = model.vibration_tones
+    vt, w0 = harmonic_coefficients(env)
+    layout, nc = model.layout, model.n_core
+    n, ns = t0.size, layout.size - nc
+    # only the columns of blocks that see the specific force are affected
+    blocks = [b for b in model.blocks if b.type.name in _LINEAR_IN_F + ("gyro_g2",)]
+    affected = np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
+                               for b in blocks]).astype(int)
     extra = np.zeros((n, nc, ns))
-    if M:
+    if flight is not None:
+        extra[:, :, affected] = _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a)
+        return extra
+    coeff, live = _tone_columns(model, blocks, vt, drive)
+    if live.any():
         harmonics = np.nonzero(live)[0] + 1
-        extra[:, :, affected] = summed_step_integral(harmonics * w0, t0, h, A, phi_a, coeff)
+        extra[:, :, affected] = summed_step_integral(harmonics * w0, t0, h,
+                                                     omega_a / h[:, None, None], phi_a, coeff)
     return extra
