@@ -199,10 +199,11 @@ def _cmd_mc(args: argparse.Namespace) -> int:
 
 def _cmd_study(args: argparse.Namespace) -> int:
     """A whole study report: the seed's chapter IV (``c130a``)."""
-    from covins.reports.c130a_study import Sizing, StudyProgress, run_c130a_study, \
-        write_c130a_study
+    from covins.reports.c130a_study import Sizing, StudyProgress, check_destination, \
+        run_c130a_study, write_c130a_study
 
     sizing = Sizing(runs=args.runs, seed=args.seed)
+    check_destination(args.out)        # before a minute of computing, not after
     progress = StudyProgress()
     study = run_c130a_study(sizing, progress)
     folder = write_c130a_study(study, args.out, progress)

@@ -45,7 +45,10 @@ import numpy as np
 from covins.errors import InputError
 
 __all__ = ["Sizing", "C130aStudy", "StudyProgress", "run_c130a_study", "study_sections",
-           "study_summary", "write_c130a_study", "SEED_TABLE_11"]
+           "study_summary", "write_c130a_study", "check_destination", "SEED_TABLE_11"]
+
+#: What a study folder holds; an existing folder with anything else is not replaced.
+REPORT_FILES = frozenset({"report.md", "report.html", "figures", "summary.json"})
 
 #: The seed's Table 11: RSS position error after 15 minutes at rest, ft.
 SEED_TABLE_11 = {
@@ -811,9 +814,7 @@ def write_c130a_study(study: C130aStudy, folder, progress: StudyProgress | None 
 
     progress = progress or StudyProgress()
     progress.stage(STAGES[-1])
-    folder = Path(folder)
-    if folder.exists() and not folder.is_dir():
-        raise InputError("exists and is not a folder", source=str(folder))
+    folder = check_destination(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.study-", dir=folder.parent))
     try:
@@ -828,6 +829,32 @@ def write_c130a_study(study: C130aStudy, folder, progress: StudyProgress | None 
         _swap(report, folder)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+    return folder
+
+
+def check_destination(folder) -> Path:
+    """The output folder, resolved; refused if replacing it whole could lose other files.
+
+    Raises
+    ------
+    InputError
+        If ``folder`` is a file, the current folder or one of its parents, or an
+        existing folder holding anything but a previous report (report.md,
+        report.html, figures/, summary.json).
+    """
+    folder = Path(folder).resolve()
+    if folder.exists() and not folder.is_dir():
+        raise InputError("exists and is not a folder", source=str(folder))
+    if folder == Path.cwd() or folder in Path.cwd().parents:
+        raise InputError("is the current folder or holds it; the study replaces its output "
+                         "folder whole: choose a new or a report folder", source=str(folder))
+    if folder.is_dir():
+        other = sorted(p.name for p in folder.iterdir() if p.name not in REPORT_FILES)
+        if other:
+            raise InputError(f"holds files that are not a study report ({', '.join(other[:3])}"
+                             f"{', ...' if len(other) > 3 else ''}); the study replaces its "
+                             "output folder whole: choose a new or a report folder",
+                             source=str(folder))
     return folder
 
 

@@ -237,3 +237,18 @@ def test_study_command_refuses_bad_sizes_with_a_clear_error(argv, message, tmp_p
     assert main(["study", "c130a", "--out", str(tmp_path / "x")] + argv) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_study_command_refuses_to_replace_a_folder_holding_other_files(tmp_path, capsys):
+    """The report folder is replaced whole: a folder with anything else in it is refused
+    before any computing, and left as it was."""
+    out = tmp_path / "project"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    assert main(["study", "c130a", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "holds files that are not a study report (notes.txt)" in err
+    assert (out / "notes.txt").read_text() == "keep me"
+    (tmp_path / "file").write_text("x")
+    assert main(["study", "c130a", "--out", str(tmp_path / "file")]) == 2
+    assert "exists and is not a folder" in capsys.readouterr().err
