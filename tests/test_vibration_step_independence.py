@@ -1,0 +1,89 @@
+"""Step independence of the vibration covariance (issue 5, "What it must show").
+
+Reference: the same propagation with 1 s maximum steps. Every step of the
+propagator is exact for its own F (structured Magnus exponential; rectified
+constant; oscillatory terms in closed form), so at rest, where F is constant,
+1 s and 10 s steps differ by rounding only (tolerance 1e-10; measured 2e-13).
+On a flight the Magnus generator is fourth order where F varies within a
+step: the difference is its error, O(h^4) (measured 8.8e-6 in the altitude
+sigma at 10 s in the takeoff roll, 5.5e-7 with 5 s steps: the ratio 16 of
+h^4), so the tolerance there is 1e-5 and the h^4 scaling is checked too.
+
+With fixed phases on the flight the oscillatory closed form holds the tone
+coefficients at mid-step unless it is given the flight (end-point form,
+covins.vibration.oscillatory): the mid-step form differs between 1 s and 10 s
+by 8e-5 (azimuth, in the pull-up); the end-point form is tested with the
+propagator's call bound to the flight (until propagate passes it itself).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+
+import covins.vibration.oscillatory as oscillatory
+from covins.covariance.outputs import output_sigma
+from covins.covariance.propagate import propagate
+from covins.profile import fly, load_mission
+from covins.study import load_study
+
+PHASES = ("fixed", "uniform", "diffusing")
+
+
+def relative_differences(study, flight, times, coarse: float = 10.0) -> dict[str, float]:
+    """max over times of |sigma(coarse) - sigma(1 s)| / sigma(1 s) per study output."""
+    fine = propagate(study.model, flight, times, max_step=1.0, budget=False)
+    other = propagate(study.model, flight, times, max_step=coarse, budget=False)
+    return {name: float(np.max(np.abs(output_sigma(other, name) - output_sigma(fine, name))
+                               / output_sigma(fine, name))) for name in study.outputs}
+
+
+def departure():
+    """The C-130A's first 835.5 s: takeoff roll, rotation and climb, the
+    departure turn (segments 1-3)."""
+    c130 = load_mission("c130a")
+    return fly(dataclasses.replace(c130, segments=c130.segments[:3]))
+
+
+@pytest.mark.parametrize("phases", PHASES)
+def test_one_and_ten_second_steps_agree_at_rest(phases):
+    """vibration-15min, outputs every 10 s to 300 s: within 1e-10 (rounding)."""
+    study = load_study("vibration-15min", [f'vibration.phases="{phases}"'])
+    rel = relative_differences(study, study.flight, np.arange(10.0, 301.0, 10.0))
+    assert max(rel.values()) < 1e-10, rel
+
+
+@pytest.mark.parametrize("phases", ["uniform", "diffusing"])
+def test_one_and_ten_second_steps_agree_through_takeoff_climb_and_turn(phases):
+    """c130a-vibration sources on the departure: within 1e-5, and the 10 s
+    difference is 2^4 = 16 times the 5 s one (Magnus fourth order) within 20 %."""
+    study = load_study("c130a-vibration", [f'vibration.phases="{phases}"'])
+    flight, times = departure(), np.arange(10.0, 830.0, 10.0)
+    ten = relative_differences(study, flight, times, 10.0)
+    five = relative_differences(study, flight, times, 5.0)
+    assert max(ten.values()) < 1e-5, ten
+    worst = max(ten, key=ten.get)
+    assert 16 / 1.2 < ten[worst] / five[worst] < 16 * 1.2, (ten[worst], five[worst])
+
+
+def test_fixed_phases_one_and_ten_second_steps_agree_on_the_departure(monkeypatch):
+    """Fixed phases on the departure, oscillatory terms in the end-point form:
+    within 1e-5 as for the other phase models (same Magnus error)."""
+    study = load_study("c130a-vibration", ['vibration.phases="fixed"'])
+    flight, times = departure(), np.arange(10.0, 830.0, 10.0)
+    monkeypatch.setattr(oscillatory, "oscillatory_phi_b",
+                        functools.partial(oscillatory.oscillatory_phi_b, flight=flight))
+    rel = relative_differences(study, flight, times)
+    assert max(rel.values()) < 1e-5, rel
+
+
+@pytest.mark.xfail(strict=True, reason="propagate does not pass the flight to "
+                   "oscillatory_phi_b: mid-step tone coefficients (measured 7.9e-5)")
+def test_fixed_phases_one_and_ten_second_steps_agree_on_the_departure_as_wired():
+    """As above with propagate as it calls the oscillatory terms today."""
+    study = load_study("c130a-vibration", ['vibration.phases="fixed"'])
+    rel = relative_differences(study, departure(), np.arange(10.0, 830.0, 10.0))
+    assert max(rel.values()) < 1e-5, rel
