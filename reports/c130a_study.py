@@ -139,7 +139,7 @@ class C130aStudy:
     responses: dict                             # run name -> (times, {case: (K, n)})
     vibration: dict                             # phase model -> StudyResult (15 min)
     series: object                              # McResult: sinusoidal-series Monte Carlo
-    integrated: dict | None                     # method -> RSS position error, ft
+    integrated: dict                            # method -> RSS position error, ft
     total: object                               # StudyResult, c130a-total
     vibration_flight: object                    # StudyResult, c130a-vibration
     flight_mc: object                           # McResult: the whole flight's Monte Carlo
@@ -243,15 +243,14 @@ def _cruise_end(flight) -> float:
     return float(flight.segment_ends[k])
 
 
-def _integrated_effect() -> dict | None:
-    """The seed's integrated-effect method rebuilt (covins.vibration.integrated_effect):
-    variant -> 15-minute RSS position error, ft; None while that module is missing."""
-    try:
-        from covins.vibration.integrated_effect import seed_method_comparison
-    except ImportError:
-        return None
+def _integrated_effect() -> dict:
+    """The rows of covins.vibration.integrated_effect.seed_method_comparison that this
+    report does not compute itself: the seed's integrated-effect method rebuilt (its
+    variants) and Fontana's geometry (all axes coherent and in phase); ft."""
+    from covins.vibration.integrated_effect import seed_method_comparison
+
     return {str(k): float(v) for k, v in seed_method_comparison().items()
-            if str(k).startswith("integrated effect")}
+            if str(k).startswith("integrated effect") or "coherent" in str(k)}
 
 
 def _monte_carlo(name: str, overrides: list[str], sizing: Sizing, folder: Path, progress,
@@ -306,7 +305,7 @@ def study_summary(study: C130aStudy) -> dict:
     series = _mc_numbers(study.series)
     rss = {f"exact covariance, {p} phases": exact[p]["radial_ft"] for p in PHASE_MODELS}
     rss["sinusoidal-series Monte Carlo (covins)"] = series["outputs"]["radial_ft"]["std"]
-    for method, value in (study.integrated or {}).items():
+    for method, value in study.integrated.items():
         rss[method] = value
     total, vib = study.total, study.vibration_flight
     flight = {}
@@ -499,7 +498,7 @@ def _plot_responses(study: C130aStudy, case, states):
 
 # 2. vibration, 15 minutes -------------------------------------------------------------
 
-_VIBRATION_DOC = "../vibration.md"
+_VIBRATION_DOC = "../vibration.md#the-seeds-three-numbers-and-the-factor-of-five"
 
 
 def _vibration_section(study: C130aStudy, numbers: dict):
@@ -518,13 +517,11 @@ def _vibration_section(study: C130aStudy, numbers: dict):
                  mc["std"], mc["std"] / uniform,
                  f"uniform phases, 1 kHz; 95 % interval {mc['std_ci'][0]:.4g} to "
                  f"{mc['std_ci'][1]:.4g} ft (kurtosis-corrected)"])
-    if study.integrated is None:
-        rows.append(["integrated effect (the seed's method rebuilt)", "covins", "pending", "-",
-                     "NOT YET AVAILABLE: covins.vibration.integrated_effect is being built"])
-    else:
-        for method, value in study.integrated.items():
-            rows.append([method, "covins", value, value / uniform,
-                         "the seed's method rebuilt (covins.vibration.integrated_effect)"])
+    for method, value in study.integrated.items():
+        note = ("Fontana's geometry: one sinusoid, every axis in phase"
+                if "coherent" in method else
+                "the seed's method rebuilt (covins.vibration.integrated_effect)")
+        rows.append([method, "covins", value, value / uniform, note])
     for label, value in SEED_TABLE_11.items():
         rows.append([label, "seed, Table 11", value, value / uniform, "as printed"])
     blocks = [
@@ -575,13 +572,20 @@ def _vibration_outputs_table(study: C130aStudy, numbers: dict):
 
 
 def _vibration_explanation(numbers: dict) -> str:
+    """The explanation of the differences, stated from the numbers of the section."""
     vib = numbers["vibration_15min"]
     exact = {p: vib["exact"][p]["radial_ft"] for p in PHASE_MODELS}
     seed_series = SEED_TABLE_11["sinusoidal series (20 runs)"]
     seed_ie = SEED_TABLE_11["integrated effect (20 runs)"]
     drift = vib["vibration_drift_dph"]
-    lo, hi = vib["twenty_runs_ft"]
-    ie = vib["integrated_effect"] or {}
+    lo, hi = (v / exact["uniform"] for v in vib["twenty_runs_ft"])
+    mc = vib["monte_carlo"]
+    failed = [n for n, v in mc["outputs"].items() if not v["pass"]]
+    ie = vib["integrated_effect"]
+
+    def inside(ratio):
+        return "inside" if lo <= ratio <= hi else "outside"
+
     lines = [
         "**Why the numbers differ.** The vibration enters only through the rectified part of "
         "the products of the tones, D r_ab with r_ab = sum_i A_ai A_bi cos(alpha_ai - "
@@ -590,44 +594,57 @@ def _vibration_explanation(numbers: dict) -> str:
         + ", ".join(f"{v:.2g} deg/hr ({k})" for k, v in drift.items()) + "). What the "
         "numbers above show:",
         "",
-        f"- The phase assumption matters most: {exact['uniform']:.4g} ft with independent "
-        f"uniform phases (the seed's stated assumption), {exact['fixed']:.4g} ft for one "
-        f"fixed draw, {exact['diffusing']:.4g} ft with phases diffusing at the seed's rate "
-        "(which decorrelates the drift within seconds).",
-        "- The sinusoidal-series Monte Carlo, run independently of the covariance, agrees "
-        "with the exact uniform-phase value within its interval.",
+        f"- The phase model matters most: {exact['uniform']:.4g} ft with independent uniform "
+        f"phases fixed per run, {exact['fixed']:.4g} ft for one fixed draw, "
+        f"{exact['diffusing']:.4g} ft with the phases wandering 1 deg every 0.02 s as the "
+        "seed's text describes (the wander decorrelates the drift within seconds).",
     ]
-    if ie:
-        values = list(ie.values())
-        half = [v for k, v in ie.items() if "1/2" in k and "constant" in k]
-        printed = [v for k, v in ie.items() if "1/2" not in k and "constant" in k]
-        text = (f"- The integrated-effect method, rebuilt, gives {min(values):.4g} to "
-                f"{max(values):.4g} ft")
-        if half and printed:
-            r_half, r_printed = half[0] / exact["uniform"], printed[0] / exact["uniform"]
-            text += (f": {r_half:.3g} times the exact uniform-phase value with the seed "
-                     f"code's factor 1/2, {r_printed:.3g} times with Eq. 34 as printed "
-                     "(without the 1/2)")
-            if abs(r_half - 1) < 0.1:
-                text += (". Injecting the rectified drift every 2 s with the transition "
-                         "matrix held over the interval loses almost nothing in 15 minutes: "
-                         "the method itself does not make a factor of 5")
-        lines.append(text + ".")
+    text = (f"- The sinusoidal-series Monte Carlo ({mc['runs']} runs, uniform phases), "
+            "independent of the covariance, ")
+    if not failed:
+        text += "agrees with the exact uniform-phase values within its intervals."
+    elif mc["outputs"]["radial_ft"]["pass"]:
+        text += ("agrees with the exact uniform-phase RSS error within its interval; "
+                 f"outside their intervals: {', '.join(failed)}.")
     else:
-        lines.append("- The integrated-effect method rebuilt: NOT YET AVAILABLE in this "
-                     "build (covins.vibration.integrated_effect).")
+        text += f"is outside its intervals for {', '.join(failed)}."
+    lines.append(text)
+    half = [v for k, v in ie.items() if "seed code" in k and "constant" in k]
+    printed = [v for k, v in ie.items() if "as printed" in k and "constant" in k]
+    if half and printed:
+        lines.append(
+            f"- The integrated-effect method, rebuilt, gives {half[0] / exact['uniform']:.4g} "
+            "times the exact uniform-phase value with the seed code's factor 1/2 and "
+            f"{printed[0] / exact['uniform']:.3g} times with Eq. 34 as printed (no 1/2): "
+            "injecting the rectified drift every 2 s with the transition matrix held over "
+            "the interval is not what makes a factor of 5; the phase wander per injection "
+            "is what the method averages (the rows above with a phase step).")
+    coherent = [v for k, v in ie.items() if "coherent" in k and "10 min" in k]
+    fontana = SEED_TABLE_11["Fontana 1972, scaled to the C-130A levels"]
+    if coherent:
+        lines.append(
+            f"- Fontana's scaled figure ({fontana} ft) is of a different geometry: one "
+            "sinusoid, every axis in phase, errors at 10 minutes. The exact covariance of "
+            f"that geometry at the C-130A levels gives {coherent[0]:.4g} ft at 10 minutes, "
+            f"{coherent[0] / fontana:.3g} times Fontana's.")
+    series_ratio = seed_series / exact["diffusing"]
     lines += [
-        f"- 20 runs are few for errors this far from Gaussian (a Gaussian coefficient times "
-        f"the cosine of a random phase): a 20-run ensemble estimates the uniform-phase RSS "
-        f"error only within {lo:.3g} to {hi:.3g} ft (95 %, with the kurtosis of the covins "
-        "runs).",
-        f"- The seed's own figures lie below all of these: its sinusoidal series "
-        f"({seed_series} ft) at {seed_series / exact['uniform']:.2g} of the exact "
-        f"uniform-phase value, its integrated effect ({seed_ie} ft) a further factor "
-        f"{seed_series / seed_ie:.2g} lower (the seed's unexplained \"factor of about 5\", "
-        "which it drew from the latitude and longitude sigmas).",
+        f"- 20 runs are few for errors this far from Gaussian: a 20-run ensemble estimates "
+        f"an RSS error only within {lo:.2f} to {hi:.2f} times its true value (95 %, with "
+        "the kurtosis of the covins runs).",
+        f"- The seed's sinusoidal series ({seed_series} ft) is {series_ratio:.2f} of the "
+        f"exact diffusing-phase value, {inside(series_ratio)} that spread, and "
+        f"{seed_series / exact['uniform']:.2f} of the uniform-phase value, "
+        f"{inside(seed_series / exact['uniform'])} it. Its integrated effect ({seed_ie} "
+        f"ft, {seed_series / seed_ie:.2g} times smaller than its series: the "
+        "\"factor of about 5\" it could not explain) is "
+        f"{seed_ie / exact['diffusing']:.2f} of the diffusing-phase value and "
+        f"{seed_ie / exact['uniform']:.2f} of the uniform one: not what the method gives as "
+        "the seed describes it.",
         "",
-        f"The full explanation of the factor is in [docs/vibration.md]({_VIBRATION_DOC}).",
+        "The full explanation, with what the seed's listings leave unstated, is in "
+        f"[docs/vibration.md]({_VIBRATION_DOC}) (\"The seed's three numbers and the factor "
+        "of five\").",
     ]
     return "\n".join(lines)
 

@@ -104,7 +104,8 @@ def test_report_numbers_equal_the_summary_json_numbers(quick):
             vib["exact"][phases]["radial_ft"])
     series = [v for k, v in rss.items() if k.startswith("sinusoidal-series Monte Carlo")]
     assert series == [format_cell(vib["monte_carlo"]["outputs"]["radial_ft"]["std"])]
-    for method, value in (vib["integrated_effect"] or {}).items():
+    assert any(k.startswith("integrated effect") for k in vib["integrated_effect"])
+    for method, value in vib["integrated_effect"].items():
         assert rss[method] == format_cell(value)
     seed = {r["method"]: r["RSS position error (ft)"] for r in table
             if r["by"].startswith("seed")}
