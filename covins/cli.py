@@ -103,97 +103,40 @@ def _run_validation(args: argparse.Namespace) -> int:
 
 def _cmd_mc(args: argparse.Namespace) -> int:
     """Monte Carlo of a study, and its cross-check against the covariance."""
-    import csv
-    import os
-    import tempfile
-
-    import numpy as np
-
-    from covins.covariance.outputs import output_sigma, resolve
-    from covins.covariance.propagate import propagate
-    from covins.montecarlo.compare import cross_check, merge
-    from covins.montecarlo.runner import McSpec, _prepared, mc_outputs, parse_executor, run_batches
-    from covins.units import from_si
+    from covins.montecarlo.check import check_study, write_results
+    from covins.montecarlo.runner import McSpec, parse_executor
 
     if args.runs < 2:
         raise InputError(f"--runs must be at least 2 (got {args.runs})", key="runs")
+    if args.batch_size < 1:
+        raise InputError(f"--batch-size must be at least 1 (got {args.batch_size})",
+                         key="batch_size")
+    if args.seed < 0:
+        raise InputError(f"--seed must be >= 0 (got {args.seed})", key="seed")
     parse_executor(args.executor)
     spec = McSpec(args.study, tuple(args.set or ()), args.runs, args.seed, args.step,
-                  args.output_step, args.batch_size, args.truth, args.vibration)
-    study, times = _prepared(spec.study, spec.overrides, spec.step, spec.output_step)
-    if study.model.vibration_tones is not None:
-        raise InputError("covins mc does not simulate the oscillatory vibration terms of "
-                         "fixed phases yet; use vibration.phases = uniform or diffusing (their "
-                         "linear equivalents), or covins.montecarlo.vibration for the "
-                         "sinusoidal series", source=study.source, where="[vibration]",
-                         key="phases")
-    names = mc_outputs(study, args.truth)
-    kinds = [resolve(n, study.model).kind for n in names]
-    units = [resolve(n, study.model).unit for n in names]
+                  args.output_step, args.batch_size, args.truth, args.vibration, args.rate)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
 
-    def progress(done, total, elapsed):
-        left = elapsed / max(done, 1) * (total - done)
-        print(f"mc {study.name}: {done}/{total} runs, {elapsed:6.1f} s, about {left:6.1f} s left",
+    def progress(done, total, elapsed, computed):
+        left = elapsed / max(computed, 1) * (total - done)
+        print(f"mc: {done}/{total} runs, {elapsed:6.1f} s, about {left:6.1f} s left",
               file=sys.stderr, flush=True)
 
-    batches = run_batches(spec, out, args.executor, args.resume, progress)
-    moments = merge(batches)
-    cov = propagate(study.model, study.flight, times, max_step=study.max_step,
-                    max_angle=study.max_angle, budget=False)
-    cov_sigma = np.stack([output_sigma(cov, n) for n in names], axis=-1)
-    # vibration errors are far from Gaussian: kurtosis-corrected intervals
-    check = cross_check(moments, names, kinds, cov_sigma,
-                        kurtosis_corrected=spec.vibration == "series")
-
-    def atomic_csv(path, header, rows):
-        fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{path}.")
-        with os.fdopen(fd, "w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(header)
-            writer.writerows(rows)
-        os.replace(tmp, out / path)
-
-    n = moments.count
-    rms = np.sqrt((moments.m2 + n * moments.mean**2) / n)
-    std = np.where(np.array(kinds) == "radial", rms, moments.std)
-    header = ["time_s"] + [f"{nm}_{w}" for nm in names for w in ("mean", "std")]
-    rows = [[f"{t:.3f}"] + [f"{from_si(v, u):.10g}" for o, u in enumerate(units)
-                            for v in (moments.mean[k, o], std[k, o])]
-            for k, t in enumerate(times)]
-    atomic_csv("mc_stats.csv", header, rows)
-    atomic_csv("compare.csv", ["output", "unit", "mc_std", "std_ci_lo", "std_ci_hi", "cov_sigma",
-                               "ratio", "ratio_ci_lo", "ratio_ci_hi", "mean", "pass"],
-               [[nm, u, f"{from_si(c['std'], u):.10g}", f"{from_si(c['std_ci'][0], u):.10g}",
-                 f"{from_si(c['std_ci'][1], u):.10g}", f"{from_si(c['cov_sigma'], u):.10g}",
-                 f"{c['ratio']:.6g}", f"{c['ratio_ci'][0]:.6g}", f"{c['ratio_ci'][1]:.6g}",
-                 f"{from_si(c['mean'], u):.10g}", c["pass"]]
-                for (nm, c), u in zip(check.items(), units)])
-    summary = {
-        "study": study.name, "runs": n, "seed": args.seed, "step_s": args.step,
-        "outputs": {nm: {"mean": from_si(c["mean"], u), "std": from_si(c["std"], u),
-                         "std_ci": [from_si(v, u) for v in c["std_ci"]]}
-                    for (nm, c), u in zip(check.items(), units)},
-        "compare": {nm: {"ratio": c["ratio"], "ratio_ci": c["ratio_ci"], "pass": c["pass"]}
-                    for nm, c in check.items()},
-        "units": dict(zip(names, units)),
-    }
-    fd, tmp = tempfile.mkstemp(dir=out, prefix=".summary.json.")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(json.dumps(summary, indent=2) + "\n")
-    os.replace(tmp, out / "summary.json")
+    result = check_study(spec, out, args.executor, args.resume, progress, args.connect_timeout)
+    summary = write_results(result, out)
     if args.report:
         from covins.reports.mc_report import write_mc_report
 
-        write_mc_report(study, cov, batches, check, out / "report",
-                        kurtosis_corrected=spec.vibration == "series")
+        write_mc_report(result.study, result.cov, result.batches, result.check, out / "report",
+                        kurtosis_corrected=result.kurtosis_corrected)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        passed = sum(c["pass"] for c in check.values())
-        print(f"{study.name}: {n} runs, {passed}/{len(check)} outputs consistent with the "
-              f"covariance -> {out}")
+        passed = sum(c["pass"] for c in result.check.values())
+        resumed = f" ({result.resumed} batches resumed)" if result.resumed else ""
+        print(f"{result.study.name}: {result.moments.count} runs{resumed}, {passed}/"
+              f"{len(result.check)} outputs consistent with the covariance -> {out}")
     return 0
 
 
@@ -277,21 +220,45 @@ def build_parser() -> argparse.ArgumentParser:
                         "into OUT/report/")
     p.set_defaults(run=_cmd_run)
 
-    p = sub.add_parser("mc", help="Monte Carlo of a study, cross-checked against the covariance")
+    p = sub.add_parser(
+        "mc", help="Monte Carlo of a study, cross-checked against the covariance",
+        description="Monte Carlo of a study (SOFE-class: sampled initial errors, noise and "
+                    "vibration, RK4), compared with the study's covariance at the final time. "
+                    "Writes OUT/mc_stats.csv, OUT/compare.csv and OUT/summary.json; every "
+                    "batch is checkpointed atomically in OUT/batches/, so a killed run "
+                    "continues with --resume, losing at most the batches in flight and giving "
+                    "the same statistics as an uninterrupted run.")
     p.add_argument("study", help="a built-in study name or a TOML file")
-    p.add_argument("--runs", type=int, required=True, help="number of runs")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--out", required=True, help="output folder (batches are checkpointed there)")
+    p.add_argument("--runs", type=int, required=True, help="number of runs (at least 2)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="random seed, >= 0 (default 0); run i has its own stream, so the "
+                        "statistics do not depend on the executor or the batching")
+    p.add_argument("--out", required=True,
+                   help="output folder (batches are checkpointed in OUT/batches/; a folder "
+                        "holding checkpoints is refused without --resume)")
     p.add_argument("--executor", default="local",
-                   help="local, local:N, dask-local:N or dask://HOST:PORT (default local)")
-    p.add_argument("--resume", action="store_true", help="keep the batches already in --out")
+                   help="local (all cores), local:N, dask-local:N or dask://HOST:PORT "
+                        "(default local)")
+    p.add_argument("--connect-timeout", type=_positive_float, default=10.0, metavar="S",
+                   help="seconds to wait for a dask://HOST:PORT scheduler (default 10)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run in --out: keep its checkpoints (they must "
+                        "be of the same study, seed, runs, batch size, steps and vibration "
+                        "settings; a corrupt or different one is an error naming the file) "
+                        "and run only the missing batches")
     p.add_argument("--step", type=_positive_float, default=2.0, help="integration step, s")
     p.add_argument("--output-step", type=_positive_float, default=60.0,
-                   help="statistics every this many seconds")
-    p.add_argument("--batch-size", type=int, default=100, help="runs per batch")
+                   help="statistics every this many seconds (a multiple of --step)")
+    p.add_argument("--batch-size", type=int, default=100, help="runs per batch (default 100)")
     p.add_argument("--vibration", choices=("equivalent", "series"), default="equivalent",
-                   help="vibration studies: the covariance's linear equivalent (default) or "
-                        "the seed's sinusoidal series at 1 kHz, superposed on the slow model")
+                   help="vibration studies: the covariance's linear equivalent (default; "
+                        "random phases only), or the seed's sinusoidal series at --rate, "
+                        "superposed on the slow model: random phases (with the environment's "
+                        "cross-axis coherence; kurtosis-corrected intervals) or the study's "
+                        "fixed phases in every run (chi-square intervals)")
+    p.add_argument("--rate", type=_positive_float, default=1000.0, metavar="HZ",
+                   help="sample rate of the sinusoidal series, Hz (default 1000); every tone "
+                        "must lie below half of it")
     p.add_argument("--truth", choices=("linear", "nonlinear"), default="linear",
                    help="linear error equations (default), or simulated IMU data through "
                         "the nonlinear navigation equations")

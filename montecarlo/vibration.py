@@ -11,8 +11,17 @@ statistics add to those of the rest of the model. The slowly varying parts
 second of the flight, as the seed held its 50-state part at a slow step.
 
 Each run draws its g^2 coefficients D ~ N(0, sigma_D^2) and its phases
-(uniform on [0, 2 pi), fixed for the run) from its own stream. The sinusoids
-are advanced by complex phasors, so no cosine is evaluated in the loop.
+(uniform on [0, 2 pi), with the environment's cross-axis coherence,
+:mod:`covins.montecarlo.phases`; or the environment's fixed phases) from its
+own stream. The sinusoids are advanced by complex phasors, so no cosine is
+evaluated in the loop.
+
+Only the anisoelastic terms are simulated: the terms linear in the
+vibration of the g-sensitive gyro and accelerometer scale-factor and
+misalignment errors (which the covariance integrates for fixed phases) are
+bounded oscillations at the tone frequencies, of order sigma A / w (2e-10 rad
+in the tilts, 1e-7 m/s in velocity for the SIGN-III and the C-130A), with no
+rectified part.
 """
 
 from __future__ import annotations
@@ -25,9 +34,10 @@ except ImportError:  # pragma: no cover
     def njit(*args, **kwargs):
         return (lambda f: f) if not args or not callable(args[0]) else args[0]
 
+from covins.errors import InputError
 from covins.montecarlo.simulate import run_generator
 
-__all__ = ["simulate_vibration"]
+__all__ = ["simulate_vibration", "check_resolution"]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -125,13 +135,49 @@ def _kernel(A, C, fbar, slow_dt, h, steps, D, amp_c, rot_half, record, out, stat
                 m += 1
 
 
+def check_resolution(env, rate: float, times=(), phase_interval: float = 0.0) -> None:
+    """Refuse a sample rate that cannot resolve the environment (InputError).
+
+    Every tone must lie below half the rate: then every sum and difference of
+    two tones lies below the rate, and none aliases to zero frequency (RK4
+    samples the forcing at each step; a sum frequency at a multiple of the
+    rate would add a spurious rectified drift). The output times and the
+    phase-wander interval must be whole numbers of samples.
+    """
+    if not (np.isfinite(rate) and rate > 0):
+        raise InputError(f"the vibration sample rate must be positive (got {rate!r})", key="rate")
+    top = float(np.max(env.frequency))
+    if not top < rate / 2:
+        raise InputError(
+            f"the sinusoidal series at {rate:g} Hz cannot resolve the {top:g} Hz tone of "
+            f"{env.name!r}: every tone must lie below half the sample rate ({rate / 2:g} Hz), "
+            "or sums of two tones alias to zero frequency (a spurious rectified drift); "
+            f"use a rate above {2 * top:g} Hz (--rate)", key="rate")
+    samples = np.asarray(times, dtype=float) * rate
+    if samples.size and np.any(np.abs(samples - np.rint(samples)) > 1e-6):
+        bad = float(np.asarray(times)[np.argmax(np.abs(samples - np.rint(samples)))])
+        raise InputError(f"output time {bad:g} s is not a whole number of samples at "
+                         f"{rate:g} Hz", key="rate")
+    if phase_interval > 0:
+        every = phase_interval * rate
+        if round(every) < 1 or abs(every - round(every)) > 1e-6:
+            raise InputError(f"the phase-wander interval ({phase_interval:g} s) must be a whole "
+                             f"number of samples at {rate:g} Hz ({1 / rate:g} s)",
+                             key="phase_interval")
+
+
 def simulate_vibration(model, env, flight, times, runs, seed: int, rate: float = 1000.0,
                        D=None, static: bool = True, phase_step: float = 0.0,
-                       phase_interval: float = 0.0):
+                       phase_interval: float = 0.0, phases: str | None = None):
     """Core error states (R, K, 9) from the sinusoidal-series vibration alone.
 
     The model gives sigma_D (its gyro_g2 states) and the core; ``env`` the
-    tones; phases are uniform per run. ``times`` must be multiples of 1/rate.
+    tones. ``phases``: ``"uniform"`` (default; random per run, with the
+    environment's cross-axis coherence, :mod:`covins.montecarlo.phases`),
+    ``"fixed"`` (the environment's phases in every run: the error is then
+    D times a deterministic function of time, Gaussian) or ``"diffusing"``
+    (the default when ``phase_step`` > 0). ``times`` must be multiples of
+    1/rate, and every tone below rate / 2 (:func:`check_resolution`).
     With ``D`` (R, 3) given (the runs' g^2 coefficients drawn by the slow
     simulation) and ``static`` False, only the vibration-induced part is
     simulated, to be superposed on the slow part (the seed's Eqs. 25-26);
@@ -141,8 +187,16 @@ def simulate_vibration(model, env, flight, times, runs, seed: int, rate: float =
     samples), drawn by numba's generator seeded per run from the run's third
     stream.
     """
+    from covins.montecarlo.phases import phase_model
+
+    if phases is None:
+        phases = "diffusing" if phase_step > 0 else "uniform"
+    if phases == "fixed" and phase_step > 0:
+        raise InputError("fixed phases do not wander; give phase_step = 0", key="phases")
+    draw = phase_model(env, phases)
     h = 1.0 / rate
     times = np.asarray(times, dtype=float)
+    check_resolution(env, rate, times, phase_interval if phase_step > 0 else 0.0)
     steps = int(round(times[-1] / h))
     record = np.rint(times / h).astype(np.int64)
     slow = np.arange(0.0, times[-1] + 1.0, 1.0)
@@ -165,12 +219,10 @@ def simulate_vibration(model, env, flight, times, runs, seed: int, rate: float =
                                                                            spawn_key=(r, 1))))
                 for r in runs]
     for i, rng in enumerate(gens):
-        amp_c[i] = env.amplitude * np.exp(1j * rng.uniform(0, 2 * np.pi, (3, K)))
+        amp_c[i] = env.amplitude * np.exp(1j * draw.draw(rng))
     rot_half = np.exp(1j * env.omega * h / 2)
     out = np.zeros((R, times.size, 9))
     every = int(round(phase_interval / h)) if phase_step > 0 else 0
-    if phase_step > 0 and (every < 1 or abs(every * h - phase_interval) > 1e-9):
-        raise ValueError("the phase interval must be a whole number of samples")
     wander_seed = np.array([np.random.SeedSequence(seed, spawn_key=(r, 2)).generate_state(1)[0]
                             for r in runs], dtype=np.int64)
     _kernel(A, C, fbar, 1.0, h, steps, np.ascontiguousarray(D, dtype=float), amp_c, rot_half,

@@ -212,7 +212,6 @@ def test_moments_merge_equals_one_pass():
 
 @pytest.mark.parametrize("args, message", [
     (["--runs", "0"], "--runs must be at least 2"),
-    (["--runs", "10", "--executor", "dask://127.0.0.1:9"], "cannot reach the Dask scheduler"),
     (["--runs", "10", "--executor", "threads"], "unknown executor"),
     (["--runs", "10", "--step", "7"], "whole multiple of the integration step"),
 ])
@@ -224,7 +223,9 @@ def test_bad_monte_carlo_input_is_a_clear_error(departure, tmp_path, capsys, arg
 def test_mc_refuses_what_it_cannot_simulate(tmp_path, capsys):
     assert main(["mc", "vibration-15min", "--runs", "10", "--out", str(tmp_path / "o"),
                  "--set", 'vibration.phases="fixed"']) == 2
-    assert "oscillatory vibration terms" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "fixed vibration phases" in err and "--vibration series" in err
+    assert not (tmp_path / "o" / "batches").exists()
 
 
 def test_mc_command_writes_stats_compare_and_summary(departure, tmp_path, capsys):

@@ -2,8 +2,12 @@
 
 References: the closed form at rest with every oscillatory term
 (tests/test_vibration_exact.py) for the compiled kernel with fixed phases;
-for random phases, sample statistics with the kurtosis-corrected interval
-(the errors are far from Gaussian: D times sums of cosines of random phases).
+for `covins mc --vibration series` the covariance (independent numerics:
+Van Loan and the closed-form oscillatory integrals) through sample statistics,
+with chi-square intervals for fixed phases (Gaussian errors) and the
+kurtosis-corrected interval for random phases (far from Gaussian: D times sums
+of cosines of random phases); for the coherent phase draws, the moments the
+covariance assumes (covins.vibration.rectification.mean_square_products).
 """
 
 from __future__ import annotations
@@ -117,3 +121,162 @@ def test_diffusing_phase_monte_carlo_agrees_with_the_covariance():
     m = Moments.of(samples)
     lo, hi = sigma_interval(m.std[-1], runs, 0.999, m.kurtosis[-1])
     assert np.all((lo <= sigma) & (sigma <= hi)), (m.std[-1] / sigma)
+
+
+# --- fixed phases and cross-axis coherence in `covins mc --vibration series` ---------------
+
+def rest_mission(folder, seconds: float) -> str:
+    path = folder / "rest.toml"
+    path.write_text(f"""
+[mission]
+name = "rest {seconds:g} s"
+[start]
+latitude = "35 deg"
+longitude = "-90 deg"
+heading = "0 deg"
+speed = "0 kt"
+[[segment]]
+duration = "{seconds:g} s"
+maneuver = "straight"
+""")
+    return str(path)
+
+
+def coherent_environment(folder) -> str:
+    """The C-130A tones with coherent axes: (y, z) 0.9 at 20 deg, (x, z) 0.7 at
+    30 deg, (x, y) 0.7 at 10 deg (= 30 - 20, as three coherent axes need; the
+    distances sqrt(-2 ln gamma) 0.46, 0.84, 0.84 form a triangle)."""
+    from covins.inputfiles import builtin_files
+
+    text = builtin_files("vibration")["c130a"].read_text()
+    path = folder / "c130a-coherent.toml"
+    path.write_text(text + """
+[correlation.yz]
+coherence = 0.9
+phase = "20 deg"
+[correlation.xz]
+coherence = 0.7
+phase = "30 deg"
+[correlation.xy]
+coherence = 0.7
+phase = "10 deg"
+""")
+    return str(path)
+
+
+def series_check(tmp_path, sets, runs, covariance_sets=None):
+    """Monte Carlo (sinusoidal series, 60 s at rest, 1 kHz) and its cross-check
+    at level 0.999; with ``covariance_sets``, also against the covariance of
+    that other study (to show the check can fail)."""
+    from covins.covariance.outputs import output_sigma
+    from covins.montecarlo.check import check_study
+    from covins.montecarlo.compare import cross_check
+    from covins.montecarlo.runner import McSpec
+
+    spec = McSpec("vibration-15min", tuple(sets), runs, 13, 1.0, 30.0, 50, vibration="series")
+    result = check_study(spec, tmp_path / "mc", "local:2", level=0.999)
+    other = None
+    if covariance_sets is not None:
+        study = load_study("vibration-15min", list(covariance_sets))
+        cov = propagate(study.model, study.flight, result.times, budget=False)
+        sigma = np.stack([output_sigma(cov, n) for n in result.names], -1)
+        other = cross_check(result.moments, result.names, result.kinds, sigma, level=0.999,
+                            kurtosis_corrected=result.kurtosis_corrected)
+    return result, other
+
+
+def test_fixed_phase_series_agrees_with_the_covariance(tmp_path):
+    """Fixed phases (the study's, from phase_seed): every run uses them, so the
+    error is D times a deterministic function of time, Gaussian, and the
+    chi-square intervals apply. 200 runs of 60 s: the covariance (rectified
+    constant plus every oscillatory term integrated exactly) lies inside every
+    interval and the means are consistent with zero. The uniform-phase
+    covariance (sigmas 1.1 to 8 times larger here) is rejected by the same runs."""
+    mission = f'study.mission="{rest_mission(tmp_path, 60.0)}"'
+    result, uniform = series_check(tmp_path, [mission, 'vibration.phases="fixed"'], 200,
+                                   [mission, 'vibration.phases="uniform"'])
+    assert not result.kurtosis_corrected
+    failed = {k: (v["ratio"], v["ratio_ci"], v["mean_ci"]) for k, v in result.check.items()
+              if not v["pass"]}
+    assert not failed, failed
+    assert len(result.check) == 9
+    assert sum(not v["pass"] for v in uniform.values()) >= 5, uniform
+
+
+def test_fixed_phases_are_the_same_in_every_run():
+    """With fixed phases the per-run error is exactly proportional to its D:
+    two runs differ only by their g^2 coefficients (the kernel is linear in D)."""
+    study = load_study("vibration-15min", ['vibration.phases="fixed"'])
+    env = study.model.vibration_tones
+    times = np.array([0.0, 5.0])
+    D = np.zeros((3, 3))
+    D[:, 0] = [1e-6, 2e-6, -3e-6]         # only the X gyro's coefficient
+    out = simulate_vibration(study.model, env, study.flight, times, range(3), 4, D=D,
+                             static=False, phases="fixed")
+    assert np.allclose(out[1] / 2.0, out[0], rtol=1e-12, atol=0)
+    assert np.allclose(out[2] / -3.0, out[0], rtol=1e-12, atol=0)
+    assert np.abs(out[0, -1]).max() > 0
+
+
+def test_coherent_phases_have_the_moments_the_covariance_uses():
+    """Per pair and harmonic, E[e^{j d}] = gamma e^{j theta} and E[e^{2 j d}] =
+    gamma^4 e^{2 j theta} (covins.vibration.rectification.mean_square_products),
+    harmonics independent: E[e^{j (d_l - d_m)}] = gamma^2 for l != m. 20,000
+    draws: standard error below 0.007 per moment."""
+    import dataclasses
+    import math
+
+    from covins.montecarlo.phases import phase_model
+
+    env = load_environment("c130a")
+    gamma = (0.9, 0.7, 0.7)
+    theta = tuple(math.radians(t) for t in (20.0, 30.0, 10.0))
+    env = dataclasses.replace(env, coherence=gamma, relative_phase=theta)
+    model = phase_model(env)
+    rng = np.random.default_rng(3)
+    alpha = np.array([model.draw(rng) for _ in range(20000)])          # (N, 3, K)
+    for k, (a, b) in enumerate(((1, 2), (0, 2), (0, 1))):
+        d = alpha[:, a] - alpha[:, b]
+        m1, m2 = np.exp(1j * d).mean(axis=0), np.exp(2j * d).mean(axis=0)
+        assert np.all(np.abs(m1 - gamma[k] * np.exp(1j * theta[k])) < 0.03), (k, m1)
+        assert np.all(np.abs(m2 - gamma[k] ** 4 * np.exp(2j * theta[k])) < 0.03), (k, m2)
+        cross = np.exp(1j * (d[:, 0] - d[:, 1])).mean()
+        assert abs(cross - gamma[k] ** 2) < 0.03, (k, cross)
+    u = np.exp(1j * alpha[:, 0]).mean(axis=0)          # each phase itself uniform
+    assert np.all(np.abs(u) < 0.03)
+
+
+@pytest.mark.parametrize("gamma, theta, message", [
+    ((0.0, 0.6, 0.6), (0.0, 0.0, 0.0), "triangle"),
+    ((0.99, 0.99, 0.1), (0.0, 0.0, 0.0), "triangle"),
+    ((0.8, 0.8, 0.8), (0.3, 0.5, 0.5), "must close"),
+    ((0.0, 0.6, 0.0), (0.0, 0.0, 0.0), None),          # one coherent pair: fine
+    ((0.8, 0.8, 0.8), (0.3, 0.5, 0.2), None),
+])
+def test_unrealisable_coherence_is_a_clear_error(gamma, theta, message):
+    import dataclasses
+
+    from covins.errors import InputError
+    from covins.montecarlo.phases import phase_model
+
+    env = dataclasses.replace(load_environment("c130a"), coherence=gamma, relative_phase=theta)
+    if message is None:
+        phase_model(env).draw(np.random.default_rng(0))
+        return
+    with pytest.raises(InputError, match=message):
+        phase_model(env)
+
+
+def test_coherent_series_agrees_with_the_covariance(tmp_path):
+    """Random phases with coherent axes: the sinusoidal-series Monte Carlo
+    (phases drawn with the environment's coherence) against the covariance
+    (the mean rectified drift a multiple of D, the fluctuation its own state),
+    kurtosis-corrected intervals, 200 runs of 60 s. The independent-axes
+    covariance is rejected by the same runs (coherence doubles the sigmas here)."""
+    mission = f'study.mission="{rest_mission(tmp_path, 60.0)}"'
+    coherent = f'vibration.model="{coherent_environment(tmp_path)}"'
+    result, independent = series_check(tmp_path, [mission, coherent], 200, [mission])
+    assert result.kurtosis_corrected
+    failed = {k: (v["ratio"], v["ratio_ci"]) for k, v in result.check.items() if not v["pass"]}
+    assert not failed, failed
+    assert sum(not v["pass"] for v in independent.values()) >= 5, independent
