@@ -106,6 +106,18 @@ def test_uniform_phases_give_the_phase_averaged_variance():
     assert np.allclose(b / a, (0.3 * 1.2) ** 2 / 8 / r_xz**2, rtol=1e-9)
 
 
+def test_diffusing_phases_with_coherent_axes_are_refused():
+    """Even at a 90 deg relative phase (zero mean drift) the coherence shapes
+    E[r^2], and independent diffusion would wipe it out: not stationary."""
+    env = ToneEnvironment("xz", np.array([51.0]), np.array([[0.3], [0.0], [1.2]]),
+                          coherence=(0.0, 0.5, 0.0), relative_phase=(0.0, math.pi / 2, 0.0))
+    model, _ = _one_tone_model("uniform")
+    base = dataclasses.replace(model, blocks=tuple(b for b in model.blocks
+                                                   if b.name != "vibration"))
+    with pytest.raises(InputError, match="diffusing phases lose any cross-axis coherence"):
+        with_vibration(base, env, "diffusing", 0.03)
+
+
 def test_diffusing_phases_make_a_markov_drift():
     rate = phase_difference_rate(math.radians(1.0), 0.02)
     model, env = _one_tone_model("diffusing", rate)

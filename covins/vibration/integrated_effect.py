@@ -66,7 +66,8 @@ from covins.models.blocks import BLOCK_TYPES, Block
 from covins.models.model import ErrorModel
 from covins.models.states import ErrorState
 from covins.vibration.environment import ToneEnvironment
-from covins.vibration.rectification import mean_products, mean_square_products, rectified_products
+from covins.vibration.rectification import (mean_products, mean_square_products,
+                                           rectified_products, refuse_coherent_diffusion)
 
 __all__ = ["SEED_TABLE_11", "interval_effect", "injection_correlation",
            "equivalent_time_constant", "injection_lag_factor", "with_integrated_effect",
@@ -215,10 +216,8 @@ def with_integrated_effect(model: ErrorModel, env: ToneEnvironment, interval: fl
     if phases not in ("uniform", "diffusing"):
         raise InputError(f"vibration phases must be fixed, uniform or diffusing (got {phases!r})",
                          key="phases")
+    refuse_coherent_diffusion(env, phases)
     rbar = mean_products(env)
-    if phases == "diffusing" and np.any(rbar != 0):
-        raise InputError("diffusing phases lose any cross-axis coherence; give coherent axes "
-                         "with uniform or fixed phases", key="phases")
     rms = np.sqrt(np.maximum(mean_square_products(env) - rbar**2, 0.0))
     kind, tau = "constant", 0.0
     if phases == "diffusing":

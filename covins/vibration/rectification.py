@@ -99,6 +99,16 @@ def phase_difference_rate(step: float, interval: float) -> float:
     return 2 * step**2 / interval
 
 
+def refuse_coherent_diffusion(env: ToneEnvironment, phases: str) -> None:
+    """Independently diffusing phases wipe out any cross-axis coherence over
+    time, so a coherent environment with diffusing phases is not stationary:
+    refused (whatever the relative phase; at 90 deg the mean drift is zero
+    but the coherence still shapes E[r^2])."""
+    if phases == "diffusing" and any(c > 0 for c in env.coherence):
+        raise InputError("diffusing phases lose any cross-axis coherence; give coherent axes "
+                         "with uniform or fixed phases", key="phases")
+
+
 def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "uniform",
                    diffusion_rate: float | None = None, oscillatory: bool = True) -> ErrorModel:
     """The model with the rectified vibration drift of ``env`` (see module docstring).
@@ -134,9 +144,7 @@ def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "unifo
     # uncorrelated with D, becomes the vibration state
     rbar = mean_products(env)
     rms = np.sqrt(np.maximum(mean_square_products(env) - rbar**2, 0.0))
-    if phases == "diffusing" and np.any(rbar != 0):
-        raise InputError("diffusing phases lose any cross-axis coherence; give coherent axes "
-                         "with uniform or fixed phases", key="phases")
+    refuse_coherent_diffusion(env, phases)
     kind, tau = "constant", 0.0
     if phases == "diffusing":
         if not (diffusion_rate and diffusion_rate > 0):
