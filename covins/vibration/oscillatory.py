@@ -115,7 +115,9 @@ def summed_step_integral(nu, t0, h, A, phi_a, coeff) -> np.ndarray:
     phase = np.stack([start * np.exp(jn * h[:, None]), start], 1)     # (N, 2, M)
     weights = (phase[:, :, None, :] * power[None, None]).reshape(n, 8, M)  # (N, [u0..u3, w0..w3], M)
     flat = coeff.reshape(n, M, r * m)
-    sums = 2 * (weights.real @ flat.real - weights.imag @ flat.imag)  # 2 Re sum_k
+    # contiguous parts: matmul on strided views falls back to a slow loop
+    re, im = np.ascontiguousarray(flat.real), np.ascontiguousarray(flat.imag)
+    sums = 2 * (np.ascontiguousarray(weights.real) @ re - np.ascontiguousarray(weights.imag) @ im)
     full = np.zeros((n, 2, 4, nc, m))
     full[:, :, :, 3:3 + r] = sums.reshape(n, 2, 4, r, m)
     u, w = full[:, 0], full[:, 1]
@@ -134,6 +136,21 @@ def _unit_probe(drive):
             fields[f.name] = np.broadcast_to(value[:1], (3,) + value.shape[1:]).copy()
     fields["f_s"] = np.eye(3)
     return dataclasses.replace(drive, **fields)
+
+
+def _live_harmonics(blocks, vt, drive) -> np.ndarray:
+    """Which harmonics k = 1..2K (at k - 1) have a term in ``drive``."""
+    from covins.vibration.rectification import PAIRS
+
+    K = vt.shape[1] - 1
+    live = np.zeros(2 * K, dtype=bool)
+    for block in blocks:
+        if block.type.name == "gyro_g2":
+            for a, b in PAIRS:
+                live |= np.any(_product_coefficients(vt, drive.f_s, a, b)[:, 1:] != 0, axis=0)
+        else:
+            live[:K] |= np.any(vt[:, 1:] != 0, axis=0)
+    return live
 
 
 def _tone_columns(model, blocks, vt, drive, live=None):
@@ -198,19 +215,27 @@ def slaved_response(nu, t, A, dA, b, db, d2b) -> np.ndarray:
         b_k and its first and second time derivatives on the velocity and
         tilt rows (3..8).
     """
-    n, M, r, m = b.shape
-    nc = A.shape[-1]
+    Sb, Sd, S2 = _harmonic_sums(nu, t, (b, db, d2b), A.shape[-1])
+    return _slaved_from_sums(A, dA, Sb, Sd, S2)
+
+
+def _harmonic_sums(nu, t, arrays, nc: int) -> np.ndarray:
+    """S_q = 2 Re sum_k e^{j nu_k t} x_k / (j nu_k)^q, q = 1..4, for each x of
+    ``arrays`` ((N, M, 6, m) complex, rows 3..8): real (len, N, 4, nc, m)."""
+    n, M, r, m = arrays[0].shape
     jn = 1j * np.asarray(nu, dtype=float)[None, :]
     weights = np.exp(jn * t[:, None])[:, None, :] * ((1.0 / jn) ** np.arange(1, 5)[:, None])[None]
+    flat = np.concatenate([x.reshape(n, M, r * m) for x in arrays], axis=-1)
+    re, im = np.ascontiguousarray(flat.real), np.ascontiguousarray(flat.imag)
+    sums = 2 * (np.ascontiguousarray(weights.real) @ re
+                - np.ascontiguousarray(weights.imag) @ im)                  # (N, 4, len r m)
+    out = np.zeros((len(arrays), n, 4, nc, m))
+    out[:, :, :, 3:3 + r] = np.moveaxis(sums.reshape(n, 4, len(arrays), r, m), 2, 0)
+    return out
 
-    def sums(x):                # S_q = 2 Re sum_k e^{j nu_k t} x_k / (j nu_k)^q, q = 1..4
-        flat = x.reshape(n, M, r * m)
-        out = np.zeros((n, 4, nc, m))
-        out[:, :, 3:3 + r] = (2 * (weights.real @ flat.real - weights.imag @ flat.imag)
-                              ).reshape(n, 4, r, m)
-        return out
 
-    Sb, Sd, S2 = sums(b), sums(db), sums(d2b)
+def _slaved_from_sums(A, dA, Sb, Sd, S2) -> np.ndarray:
+    """y of :func:`slaved_response` from the harmonic sums of b, b', b''."""
     y = Sb[:, 3]
     for q in (2, 1, 0):                                   # L^{-1} b: sum_n A^n S_{n+1}
         y = A @ y + Sb[:, q]
@@ -243,17 +268,23 @@ def _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a) -> np.ndarray:
         # except within _DELTA of the flight's ends)
         c = np.clip(t, _DELTA, flight.duration - _DELTA)
         drives = [model.drive(flight.sample(x, phase=p)) for x in (c - _DELTA, c, c + _DELTA)]
-        cols = [_tone_columns(model, blocks, vt, d) for d in drives]
-        live = cols[0][1] | cols[1][1] | cols[2][1]
-        b_lo, b_c, b_hi = (_tone_columns(model, blocks, vt, d, live)[0] for d in drives)
+        live = np.zeros(2 * (vt.shape[1] - 1), dtype=bool)
+        for d in drives:
+            live |= _live_harmonics(blocks, vt, d)
+        nu = (np.nonzero(live)[0] + 1) * w0
+        # b enters linearly: differences of the harmonic sums are the sums of the
+        # differences (the weights e^{j nu t} / (j nu)^q at t itself)
+        S_lo, S_c, S_hi = _harmonic_sums(nu, t, [_tone_columns(model, blocks, vt, d, live)[0]
+                                                 for d in drives], model.n_core)
         A_lo, A_c, A_hi = (core_dynamics(d, model.earth, model.baro) for d in drives)
-        s = (t - c)[:, None, None]
-        s4 = s[..., None]
-        db, d2b = (b_hi - b_lo) / (2 * _DELTA), (b_hi - 2 * b_c + b_lo) / _DELTA**2
+        dS, d2S = (S_hi - S_lo) / (2 * _DELTA), (S_hi - 2 * S_c + S_lo) / _DELTA**2
         dA, d2A = (A_hi - A_lo) / (2 * _DELTA), (A_hi - 2 * A_c + A_lo) / _DELTA**2
-        part = slaved_response((np.nonzero(live)[0] + 1) * w0, t, A_c + dA * s + d2A * s**2 / 2,
-                               dA + d2A * s, b_c + db * s4 + d2b * s4**2 / 2, db + d2b * s4,
-                               d2b)
+        s = t - c
+        if np.any(s != 0):      # Taylor from c back to t
+            s3, s4 = s[:, None, None], s[:, None, None, None]
+            A_c, dA = A_c + dA * s3 + d2A * s3**2 / 2, dA + d2A * s3
+            S_c, dS = S_c + dS * s4 + d2S * s4**2 / 2, dS + d2S * s4
+        part = _slaved_from_sums(A_c, dA, S_c, dS, d2S)
         if y is None:
             y = np.zeros((points.shape[0],) + part.shape[1:])
         y[sel] = part
