@@ -11,8 +11,11 @@ f_a f_b formed from the total force, no rectified constant), the
 accelerometer scale-factor and misalignment columns and, with
 ``core_vibration``, the core's f_n x tilt coupling (f_n = fbar_n + C_s^n v_s).
 It is integrated by the classical fourth-order Runge-Kutta method (a
-different family from the propagator's Magnus exponential steps) at a fixed
-step of 1 / (per_period f0): 400 steps per 51 Hz period is 20.4 kHz.
+different family from the propagator's Magnus exponential steps) at steps of
+at most 1 / (per_period f0) (400 steps per 51 Hz period is 20.4 kHz), equal
+between breakpoints: the output times and the flight's phase boundaries,
+where F jumps (each piece is sampled one-sided in its own phase, so that no
+RK4 step straddles a jump).
 
 Only structure is used, and exactly: F = [[A, B], [0, diag(d)]] (sensor and
 environment states are driven by nothing), so P_ss stays diagonal and the
@@ -139,13 +142,14 @@ def bruteforce_covariance(model, flight, times, env=None, phase=None, *, per_per
         vibration enters here only through the sampled specific force.
     flight : covins.profile.Flight
     times : array_like
-        Increasing output times, s, each a whole number of sub-steps.
+        Increasing output times, s.
     env : ToneEnvironment, optional
         Default ``model.vibration_tones``; ``None`` there too: no vibration.
     phase : ndarray (3, m), optional
         Default ``env.phase``.
     per_period : int
-        RK4 steps per period of the first tone (its harmonics share the grid).
+        RK4 steps per period of the first tone, at least (steps end on the
+        output times and on the flight's phase boundaries).
     core_vibration : bool
         Include the vibration in the core's f_n x tilt coupling.
 
@@ -163,9 +167,6 @@ def bruteforce_covariance(model, flight, times, env=None, phase=None, *, per_per
     f0 = env.frequency[0] if env is not None else 51.0
     h = 1.0 / (per_period * f0)
     times = np.asarray(times, dtype=float)
-    steps_at = np.rint(times / h).astype(np.int64)
-    if np.any(np.abs(steps_at * h - times) > 1e-9 * np.maximum(times, 1.0)):
-        raise ValueError(f"output times must be whole multiples of the sub-step {h:g} s")
 
     T, weights = alignment_maps(model, flight.sample(np.array([0.0])))
     P0 = covariance_from_maps(model, T, weights)
@@ -175,23 +176,31 @@ def bruteforce_covariance(model, flight, times, env=None, phase=None, *, per_per
 
     out_cc = np.zeros((times.size, nc, nc))
     out_ss = np.zeros((times.size, n - nc))
-    at_zero = steps_at == 0
-    out_cc[at_zero], out_ss[at_zero] = pcc, pss
+    # sub-steps of at most h between breakpoints (outputs and the flight's phase
+    # boundaries, where F jumps), each piece sampled one-sided in its own phase
+    starts = np.array([p.t0 for p in flight.phases])
+    breaks = np.unique(np.concatenate([[0.0], times, starts[(starts > 0) & (starts < times[-1])]]))
+    out_cc[times == 0], out_ss[times == 0] = pcc, pss
     per_chunk = max(1, int(round(chunk_s / h)))
-    total = int(steps_at.max())
-    for lo in range(0, total, per_chunk):
-        hi = min(total, lo + per_chunk)
-        t = (lo + 0.5 * np.arange(2 * (hi - lo) + 1)) * h
-        traj = flight.sample(t)
-        drive = (vibration_drive(model, traj, env, phase, core_vibration) if env is not None
-                 else model.drive(traj))
-        m = model.evaluate(drive)
-        sel = np.nonzero((steps_at > lo) & (steps_at <= hi))[0]
-        rec_cc, rec_ss = np.empty((sel.size, nc, nc)), np.empty((sel.size, n - nc))
-        _rk4_chunk(h, np.ascontiguousarray(m.core), np.ascontiguousarray(m.coupling),
-                   np.ascontiguousarray(m.decay), np.ascontiguousarray(m.noise[:, nc:]),
-                   pcc, pcs, pss, steps_at[sel] - lo - 1, rec_cc, rec_ss)
-        out_cc[sel], out_ss[sel] = rec_cc, rec_ss
+    total = 0
+    for a, b in zip(breaks[:-1], breaks[1:]):
+        which = int(np.clip(np.searchsorted(starts, 0.5 * (a + b), side="right") - 1, 0,
+                            len(starts) - 1))
+        steps = int(np.ceil((b - a) / h - 1e-9))
+        step = (b - a) / steps
+        for lo in range(0, steps, per_chunk):
+            hi = min(steps, lo + per_chunk)
+            t = a + (lo + 0.5 * np.arange(2 * (hi - lo) + 1)) * step
+            traj = flight.sample(t, phase=which)
+            drive = (vibration_drive(model, traj, env, phase, core_vibration) if env is not None
+                     else model.drive(traj))
+            m = model.evaluate(drive)
+            _rk4_chunk(step, np.ascontiguousarray(m.core), np.ascontiguousarray(m.coupling),
+                       np.ascontiguousarray(m.decay), np.ascontiguousarray(m.noise[:, nc:]),
+                       pcc, pcs, pss, np.empty(0, dtype=np.int64), out_cc[:0], out_ss[:0])
+        total += steps
+        at_b = times == b
+        out_cc[at_b], out_ss[at_b] = pcc, pss
 
     # back to the full model's layout (dropped states have zero variance)
     keep = np.array([full.layout.names.index(s) for s in model.layout.names[nc:]], dtype=int)
