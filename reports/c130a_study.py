@@ -605,9 +605,13 @@ def _vibration_explanation(numbers: dict) -> str:
         text += "agrees with the exact uniform-phase values within its intervals."
     elif mc["outputs"]["radial_ft"]["pass"]:
         text += ("agrees with the exact uniform-phase RSS error within its interval; "
-                 f"outside their intervals: {', '.join(failed)}.")
+                 f"outside their intervals: {', '.join(failed)}")
     else:
-        text += f"is outside its intervals for {', '.join(failed)}."
+        text += f"is outside its intervals for {', '.join(failed)}"
+    if failed:
+        text += (" (every output is linear in the same three random coefficients D, times "
+                 "cosines of the same phases, so one unlucky set of draws moves several "
+                 "outputs together; `--runs` and `--seed` show how it varies).")
     lines.append(text)
     half = [v for k, v in ie.items() if "seed code" in k and "constant" in k]
     printed = [v for k, v in ie.items() if "as printed" in k and "constant" in k]
