@@ -12,9 +12,11 @@ import json
 import math
 import re
 import shutil
+import subprocess
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from covins.cli import main
@@ -253,3 +255,30 @@ def test_study_command_refuses_to_replace_a_folder_holding_other_files(tmp_path,
     (tmp_path / "file").write_text("x")
     assert main(["study", "c130a", "--out", str(tmp_path / "file")]) == 2
     assert "exists and is not a folder" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None,
+                    reason="chromium not found (.ci/run installs Debian's chromium)")
+def test_study_html_opens_in_headless_chromium_with_every_figure(quick, tmp_path):
+    from PIL import Image
+
+    _, folder, _ = quick
+    page = folder / "report.html"
+    figures = sorted(p.stem for p in (folder / "figures").iterdir())
+    base = ["chromium", "--headless", "--no-sandbox", "--disable-gpu"]
+    dom = subprocess.run(base + ["--dump-dom", page.as_uri()], capture_output=True, text=True,
+                         timeout=180)
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    assert sorted(re.findall(r'<img [^>]*data-name="([^"]+)"', dom.stdout)) == figures
+    assert not re.search(r'<img [^>]*src="(?!data:image/png;base64,)', dom.stdout)
+    shot = tmp_path / "study.png"
+    done = subprocess.run(base + ["--enable-logging=stderr", "--v=0", f"--screenshot={shot}",
+                                  "--window-size=1200,2400", page.as_uri()],
+                          capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr[-2000:]
+    errors = [ln for ln in done.stderr.splitlines()
+              if re.search(r"CONSOLE|Uncaught|net::ERR|Not allowed to load", ln)]
+    assert not errors, errors
+    pixels = np.asarray(Image.open(shot).convert("RGB"), dtype=int)
+    # matplotlib's first colour, tab:blue (31, 119, 180), is only in the figures
+    assert (np.abs(pixels - (31, 119, 180)).max(axis=-1) <= 12).sum() > 200
