@@ -427,7 +427,12 @@ def _section(title, blocks, seed_ref, folded=False):
 def _validation_section(study: C130aStudy, numbers: dict):
     from covins.reports.document import Figure, Table
 
+    from covins.models.core import schuler_frequency
+
     v = study.validation
+    earth = v.runs[0].model.earth
+    schuler_min = 2 * math.pi / schuler_frequency(earth) / 60
+    vertical_s = math.sqrt(earth.radius / (2 * earth.gravity))
     blocks = [
         "The seed validated its 9-state core against Widnall and Grundy's plots of the "
         "unaided system's responses to one initial error at a time (latitude 1 arcmin, "
@@ -437,8 +442,9 @@ def _validation_section(study: C130aStudy, numbers: dict):
         f"`{v.name}`). Two runs: "
         + "; ".join(f"**{r.name}** ({r.model.name}, {r.duration / 3600:g} h)" for r in v.runs)
         + ". Without the baro loop the vertical channel diverges (time constant "
-        "sqrt(R / 2g), about 570 s) and drags the horizontal channels along; with it, the "
-        "Schuler (84.4 min), Foucault and 24-hour modes show undisturbed.",
+        f"sqrt(R / 2g) = {vertical_s:.0f} s) and drags the horizontal channels along; with "
+        f"it, the Schuler ({schuler_min:.1f} min), Foucault and 24-hour modes show "
+        "undisturbed.",
     ]
     plotted = [c for c in v.cases if c.figure and c.state in _VALIDATION_PLOTS]
     for case in sorted(plotted, key=lambda c: int(re.search(r"\d+", c.figure).group())):
@@ -715,9 +721,9 @@ def _flight_section(study: C130aStudy, numbers: dict):
         "The seed's Figs. 26-37 put, for each navigation error, a 20-run ensemble of the "
         "8-hour C-130A flight with vibration and only the g^2-sensitive gyro terms (top "
         "panels) above one with every error source and no vibration (bottom panels). "
-        "Here both are exact covariances: `c130a-total` (all 57 sources of the SIGN-III "
-        "model) and `c130a-vibration` (the g^2 terms with the C-130A vibration, uniform "
-        "random phases). The g^2 terms also multiply the static specific force (1 g "
+        f"Here both are exact covariances: `c130a-total` (all {len(study.total.budget)} "
+        "independent sources of the SIGN-III model) and `c130a-vibration` (the g^2 terms "
+        "with the C-130A vibration, uniform random phases). The g^2 terms also multiply the static specific force (1 g "
         "and the maneuvers), so the vibration-induced part alone is shown as well: the "
         "`vibration` group of the budget of `c130a-vibration`.",
         Table(f"1-sigma navigation errors at the end of the flight ({hours:.3g} h)",
@@ -811,8 +817,8 @@ def _mc_section(study: C130aStudy, numbers: dict):
         f"RK4 at {study.sizing.flight_step:g} s, statistics every "
         f"{study.sizing.flight_output_step:g} s; `covins.montecarlo`) shares the model "
         "definition but none of the covariance numerics: the seed's SOFE ensembles, with "
-        "more runs. With ten correlated outputs tested at 95 %, one or two outside their "
-        "interval happen by chance; `--runs N` narrows the intervals.")
+        f"more runs. With {len(mc['outputs'])} correlated outputs tested at 95 %, one or two "
+        "outside their interval happen by chance; `--runs N` narrows the intervals.")
     if heavy:
         intro += (" The chi-square interval assumes Gaussian errors; the sample kurtosis of "
                   "the final errors (3 for a Gaussian) is "
