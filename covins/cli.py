@@ -250,15 +250,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output-step", type=_positive_float, default=60.0,
                    help="statistics every this many seconds (a multiple of --step)")
     p.add_argument("--batch-size", type=int, default=100, help="runs per batch (default 100)")
-    p.add_argument("--vibration", choices=("equivalent", "series"), default="equivalent",
+    p.add_argument("--vibration", choices=("equivalent", "series", "single-rate"),
+                   default="equivalent",
                    help="vibration studies: the covariance's linear equivalent (default; "
-                        "random phases only), or the seed's sinusoidal series at --rate, "
-                        "superposed on the slow model: random phases (with the environment's "
+                        "random phases only); the seed's sinusoidal series at --rate, "
+                        "superposed on the slow model (series); or the whole model at --rate "
+                        "with the vibration in every specific-force term, no superposition "
+                        "(single-rate: slower, for short windows; noise injected at the "
+                        "midpoints of --step). Phases random (with the environment's "
                         "cross-axis coherence; kurtosis-corrected intervals) or the study's "
                         "fixed phases in every run (chi-square intervals)")
     p.add_argument("--rate", type=_positive_float, default=1000.0, metavar="HZ",
-                   help="sample rate of the sinusoidal series, Hz (default 1000); every tone "
-                        "must lie below half of it")
+                   help="sample rate of the sinusoidal series or the single-rate run, Hz "
+                        "(default 1000); every tone must lie below half of it")
     p.add_argument("--truth", choices=("linear", "nonlinear"), default="linear",
                    help="linear error equations (default), or simulated IMU data through "
                         "the nonlinear navigation equations")

@@ -8,10 +8,10 @@ times and compares them (:func:`covins.montecarlo.compare.cross_check`);
 renamed), so a run killed while writing leaves the previous file or none.
 
 Intervals: chi-square for the sample sigma when the errors are Gaussian
-(every linear-equivalent run, and the sinusoidal series with fixed phases,
-where the error is D times a deterministic function of time); the
-kurtosis-corrected interval for the sinusoidal series with random phases
-(D times sums of cosines of random phases: far from Gaussian).
+(every linear-equivalent run, and the sinusoidal series or single-rate run
+with fixed phases, where the error is D times a deterministic function of
+time); the kurtosis-corrected interval for both with random phases (D times
+sums of cosines of random phases: far from Gaussian).
 """
 
 from __future__ import annotations
@@ -56,8 +56,10 @@ class McResult:
 
 
 def kurtosis_corrected(spec: McSpec) -> bool:
-    """Whether the errors are non-Gaussian: the series with random phases."""
-    return spec.vibration == "series" and vibration_phases(spec) in ("uniform", "diffusing")
+    """Whether the errors are non-Gaussian: the series or the single-rate run with
+    random phases."""
+    return (spec.vibration in ("series", "single-rate")
+            and vibration_phases(spec) in ("uniform", "diffusing"))
 
 
 def check_study(spec: McSpec, folder, executor: str = "local", resume: bool = False,
@@ -107,7 +109,7 @@ def summary(result: McResult) -> dict:
     }
     if phases != "none":
         out["vibration"] = {"method": spec.vibration, "phases": phases}
-        if spec.vibration == "series":
+        if spec.vibration != "equivalent":
             out["vibration"]["rate_hz"] = spec.rate
     return out
 

@@ -50,10 +50,14 @@ from covins.errors import InputError
 from covins.montecarlo.statistics import Moments
 
 __all__ = ["McSpec", "BatchSummary", "run_batches", "parse_executor", "load_batches",
-           "check_spec", "vibration_phases"]
+           "check_spec", "vibration_phases", "VIBRATION_METHODS"]
 
 #: version of the checkpoint files' layout
 _FORMAT = 2
+
+#: the --vibration methods: the covariance's linear equivalent, the seed's split
+#: (slow model plus the sinusoidal series), the whole model at the high rate
+VIBRATION_METHODS = ("equivalent", "series", "single-rate")
 
 
 @dataclass(frozen=True)
@@ -78,10 +82,13 @@ class McSpec:
         ``"linear"`` or ``"nonlinear"`` (simulated IMU data through the
         navigation equations).
     vibration : str
-        ``"equivalent"`` (the covariance's linear equivalent, at ``step``) or
-        ``"series"`` (the seed's sinusoidal series at ``rate`` Hz, superposed).
+        ``"equivalent"`` (the covariance's linear equivalent, at ``step``),
+        ``"series"`` (the seed's sinusoidal series at ``rate`` Hz, superposed on
+        the slow model) or ``"single-rate"`` (the whole model at ``rate`` Hz with
+        the vibration in every specific-force term,
+        :mod:`covins.montecarlo.single_rate`).
     rate : float
-        Sample rate of the sinusoidal series, Hz.
+        Sample rate of the sinusoidal series (or of the single-rate run), Hz.
     """
 
     study: str
@@ -92,7 +99,7 @@ class McSpec:
     output_step: float
     batch_size: int
     truth: str = "linear"     # or "nonlinear": simulated IMU data and the navigation equations
-    vibration: str = "equivalent"   # or "series": the seed's sinusoidal series at 1 kHz
+    vibration: str = "equivalent"   # or "series" (the seed's split) or "single-rate"
     rate: float = 1000.0
 
     def __post_init__(self) -> None:
@@ -112,13 +119,13 @@ class McSpec:
         if self.truth not in ("linear", "nonlinear"):
             raise InputError(f"truth must be linear or nonlinear (got {self.truth!r})",
                              key="truth")
-        if self.vibration not in ("equivalent", "series"):
-            raise InputError(f"vibration must be equivalent or series (got {self.vibration!r})",
-                             key="vibration")
-        if self.truth == "nonlinear" and self.vibration == "series":
+        if self.vibration not in VIBRATION_METHODS:
+            raise InputError("vibration must be equivalent, series or single-rate (got "
+                             f"{self.vibration!r})", key="vibration")
+        if self.truth == "nonlinear" and self.vibration != "equivalent":
             raise InputError("the nonlinear truth carries vibration as its linear equivalent "
                              "only; use --vibration equivalent with --truth nonlinear, or the "
-                             "linear truth with --vibration series", key="vibration")
+                             f"linear truth with --vibration {self.vibration}", key="vibration")
 
     @property
     def batches(self) -> int:
@@ -135,7 +142,7 @@ class McSpec:
                "runs": self.runs, "seed": self.seed, "batch_size": self.batch_size,
                "step": float(self.step), "output_step": float(self.output_step),
                "truth": self.truth, "vibration": self.vibration}
-        if self.vibration == "series":
+        if self.vibration != "equivalent":
             out["rate"] = float(self.rate)
         return out
 
@@ -229,15 +236,16 @@ def check_spec(spec: McSpec):
                          f"({', '.join(white)}: random vibration from a PSD)",
                          source=study.source, where="[vibration]", key="model")
     phases = vibration_phases(spec)
-    if study.model.vibration_tones is not None and spec.vibration != "series":
+    if study.model.vibration_tones is not None and spec.vibration == "equivalent":
         raise InputError("with fixed vibration phases the error depends on the oscillatory "
                          "terms, which the linear equivalent does not carry: use --vibration "
-                         "series (the sinusoidal series with the study's phases in every run)",
-                         source=study.source, where="[vibration]", key="phases")
-    if spec.vibration == "series":
+                         "series or single-rate (the sinusoidal series with the study's phases "
+                         "in every run)", source=study.source, where="[vibration]", key="phases")
+    if spec.vibration != "equivalent":
         if phases == "none":
-            raise InputError("--vibration series needs a study with vibration ([vibration] "
-                             "model)", source=study.source, where="[vibration]", key="model")
+            raise InputError(f"--vibration {spec.vibration} needs a study with vibration "
+                             "([vibration] model)", source=study.source, where="[vibration]",
+                             key="model")
         from covins.montecarlo.phases import phase_model
         from covins.montecarlo.vibration import check_resolution
         from covins.vibration import ToneEnvironment
@@ -251,6 +259,12 @@ def check_spec(spec: McSpec):
             phase_model(env, phases)
             check_resolution(env, spec.rate, times, study.vibration_wander[1]
                              if phases == "diffusing" else 0.0)
+            if spec.vibration == "single-rate":
+                from covins.montecarlo.single_rate import check_injection, force_expansion
+
+                check_injection(study.flight, spec.step, spec.rate)
+                slow = vibration_free(study.model)
+                force_expansion(slow, slow.drive(study.flight.sample(np.array([0.0]))))
         except InputError as exc:
             raise InputError(exc.detail, source=study.source, where="[vibration]",
                              key=exc.key) from None
@@ -306,6 +320,8 @@ def run_batch(spec: McSpec, b: int) -> BatchSummary:
         samples[..., :core.shape[2]] = core
     elif spec.vibration == "series":
         samples = _series_samples(study, times, spec, b)
+    elif spec.vibration == "single-rate":
+        samples = _single_rate_samples(study, times, spec, b)
     else:
         samples = simulate(study.model, study.flight, times, spec.step, spec.batch_runs(b),
                            spec.seed)
@@ -324,18 +340,12 @@ def _series_samples(study, times, spec: McSpec, b: int) -> np.ndarray:
     study's phases in every run (fixed) or each run's own (random, with the
     environment's coherence).
     """
-    import dataclasses
-
     from covins.montecarlo.simulate import initial_states, run_generator, simulate
     from covins.montecarlo.vibration import simulate_vibration
 
     model = study.model
     phases = vibration_phases(spec)
-    slow = dataclasses.replace(model, blocks=tuple(b_ for b_ in model.blocks
-                                                   if b_.name != "vibration"),
-                               vibration_dc=(0.0, 0.0, 0.0), vibration_tones=None,
-                               **({"vibration_random": None}
-                                  if hasattr(model, "vibration_random") else {}))
+    slow = vibration_free(model)
     runs = spec.batch_runs(b)
     samples = simulate(slow, study.flight, times, spec.step, runs, spec.seed)
     x0 = initial_states(slow, study.flight.sample(np.array([0.0])),
@@ -350,6 +360,29 @@ def _series_samples(study, times, spec: McSpec, b: int) -> np.ndarray:
     full[..., :slow.layout.size] = samples
     full[..., :9] += fast
     return full
+
+
+def vibration_free(model):
+    """The model without the covariance's vibration parts
+    (:func:`covins.montecarlo.single_rate.vibration_free`)."""
+    from covins.montecarlo.single_rate import vibration_free as strip
+
+    return strip(model)
+
+
+def _single_rate_samples(study, times, spec: McSpec, b: int) -> np.ndarray:
+    """The whole model at ``spec.rate`` with the vibration in every specific-force
+    term (:func:`covins.montecarlo.single_rate.simulate_single_rate`): the same
+    initial states, noise, g^2 coefficients, phases and wander as the split."""
+    from covins.montecarlo.single_rate import simulate_single_rate
+
+    phases = vibration_phases(spec)
+    step, interval = study.vibration_wander
+    return simulate_single_rate(study.model, _series_environment(spec, study), study.flight,
+                                times, spec.step, spec.batch_runs(b), spec.seed,
+                                rate=spec.rate, phases=phases,
+                                phase_step=step if phases == "diffusing" else 0.0,
+                                phase_interval=interval)
 
 
 def _batch_path(folder: Path, b: int) -> Path:
