@@ -148,8 +148,12 @@ def _cmd_study(args: argparse.Namespace) -> int:
     sizing = Sizing(runs=args.runs, seed=args.seed)
     check_destination(args.out)        # before a minute of computing, not after
     progress = StudyProgress()
-    study = run_c130a_study(sizing, progress)
-    folder = write_c130a_study(study, args.out, progress)
+    try:
+        study = run_c130a_study(sizing, progress)
+        folder = write_c130a_study(study, args.out, progress)
+    except KeyboardInterrupt:
+        print(f"covins: interrupted; {args.out} is as it was", file=sys.stderr)
+        return 130
     print(f"c130a study: report.md, report.html, figures/, summary.json -> {folder} "
           f"({sum(study.elapsed_s.values()):.0f} s of computing, {args.runs} runs per "
           "Monte Carlo)")

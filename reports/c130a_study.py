@@ -45,7 +45,8 @@ import numpy as np
 from covins.errors import InputError
 
 __all__ = ["Sizing", "C130aStudy", "StudyProgress", "run_c130a_study", "study_sections",
-           "study_summary", "write_c130a_study", "check_destination", "SEED_TABLE_11"]
+           "study_summary", "write_c130a_study", "check_destination", "recover",
+           "SEED_TABLE_11"]
 
 #: What a study folder holds; an existing folder with anything else is not replaced.
 REPORT_FILES = frozenset({"report.md", "report.html", "figures", "summary.json"})
@@ -843,7 +844,9 @@ def write_c130a_study(study: C130aStudy, folder, progress: StudyProgress | None 
     progress.stage(STAGES[-1])
     folder = check_destination(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.study-", dir=folder.parent))
+    recover(folder)
+    staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.study-{os.getpid()}-",
+                                    dir=folder.parent))
     try:
         numbers = study_summary(study)
         sections = study_sections(study, numbers)
@@ -900,12 +903,48 @@ def _finite(value):
     return value
 
 
+def recover(folder) -> None:
+    """Tidy what a killed run (SIGKILL, power loss) left beside ``folder``.
+
+    A run writes into ``.<name>.study-<pid>-*`` and, when replacing, moves the
+    old report aside to ``.<name>.old-*`` for the moment of two renames. Staging
+    folders of processes that no longer run are removed; a moved-aside report
+    is put back if ``folder`` is missing (killed between the renames), else
+    removed.
+    """
+    folder = Path(folder)
+    for stale in folder.parent.glob(f".{folder.name}.study-*"):
+        pid = stale.name[len(f".{folder.name}.study-"):].split("-")[0]
+        if pid.isdigit() and not _running(int(pid)):
+            shutil.rmtree(stale, ignore_errors=True)
+    for old in sorted(folder.parent.glob(f".{folder.name}.old-*")):
+        pid = old.name[len(f".{folder.name}.old-"):].split("-")[0]
+        if pid.isdigit() and _running(int(pid)):
+            continue                                   # another run, between its renames
+        if not folder.exists() and (old / "report.html").is_file():
+            os.rename(old, folder)
+        else:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def _running(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def _swap(new: Path, folder: Path) -> None:
     """Put ``new`` where ``folder`` is, as a whole (the old folder moved aside first)."""
     if not folder.exists():
         os.rename(new, folder)
         return
-    old = folder.parent / f".{folder.name}.old-{uuid.uuid4().hex[:8]}"
+    old = folder.parent / f".{folder.name}.old-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     os.rename(folder, old)
     try:
         os.rename(new, folder)

@@ -219,6 +219,29 @@ def test_a_study_failing_while_writing_leaves_the_previous_report_whole(quick, t
     assert [p.name for p in tmp_path.iterdir()] == ["c130a"]   # no staging left behind
 
 
+def test_what_a_killed_run_left_is_tidied_and_a_report_moved_aside_is_put_back(quick,
+                                                                             tmp_path):
+    """SIGKILL cannot be cleaned up after: the next run removes the staging folders of
+    dead processes and, if the kill fell between the two renames of the swap, puts the
+    previous report back."""
+    from covins.reports.c130a_study import recover
+
+    _, good, _ = quick
+    dead = 2 ** 22 + 12345          # above Linux's pid_max: no such process
+    out = tmp_path / "c130a"
+    aside = tmp_path / f".c130a.old-{dead}-0a1b2c3d"
+    shutil.copytree(good, aside)    # killed after moving the old report aside
+    staging = tmp_path / f".c130a.study-{dead}-x1y2"
+    (staging / "report" / "figures").mkdir(parents=True)
+    (staging / "report" / "report.md").write_text("half written")
+    recover(out)
+    assert _snapshot(out) == _snapshot(good)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c130a"]
+    shutil.copytree(good, aside)    # killed after the new report was in place
+    recover(out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c130a"]
+
+
 def test_a_study_interrupted_while_computing_writes_nothing_and_cleans_up(tmp_path):
     class Interrupt(StudyProgress):
         def stage(self, name):
