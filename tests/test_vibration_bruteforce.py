@@ -112,7 +112,7 @@ def test_fixed_phases_at_rest_match_the_bruteforce_lyapunov_ode_short():
 
 @pytest.mark.slow
 def test_fixed_phases_at_rest_match_the_bruteforce_lyapunov_ode_60s():
-    """60 s of vibration-15min, as above (measured worst 2e-7)."""
+    """60 s of vibration-15min, as above (measured worst 1.7e-7, the east tilt)."""
     rel = compare(rest_case(), 60.0, core_vibration=False)
     assert max(rel.values()) < TOLERANCE, rel
 
@@ -128,7 +128,7 @@ def test_fixed_phases_at_rest_match_the_bruteforce_with_the_full_specific_force(
 
 def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce_short(monkeypatch):
     """5 s into the C-130A's turn to 180 (roll-in), c130a-vibration sources,
-    end-point form, max_angle 0.01 rad: within 1e-6 (measured 1e-9)."""
+    end-point form, max_angle 0.01 rad: within 1e-6 (measured 1e-7)."""
     rel = compare(turn_case(False), 5.0, core_vibration=False, max_angle=0.01,
                   monkeypatch=monkeypatch)
     assert max(rel.values()) < TOLERANCE, rel
@@ -138,7 +138,8 @@ def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce_short(monkeypat
 @pytest.mark.parametrize("full_model", [False, True], ids=["study-sources", "sign3"])
 def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce_60s(full_model, monkeypatch):
     """60 s inside the turn (roll-in, 43 s at 0.5 g, roll-out), end-point form,
-    max_angle 0.01 rad: within 1e-6 (measured 2e-7 with the study's sources)."""
+    max_angle 0.01 rad: within 1e-6 (measured 2.0e-7 with the study's sources,
+    1.6e-7 with the whole sign3 model)."""
     rel = compare(turn_case(full_model), 60.0, core_vibration=False, max_angle=0.01,
                   monkeypatch=monkeypatch)
     assert max(rel.values()) < TOLERANCE, rel

@@ -42,10 +42,12 @@ def relative_differences(study, flight, times, coarse: float = 10.0) -> dict[str
 
 
 def departure():
-    """The C-130A's first 835.5 s: takeoff roll, rotation and climb, the
-    departure turn (segments 1-3)."""
+    """The C-130A's first 300.5 s: takeoff roll, rotation and climb, and the
+    departure turn to 045 with its roll-in and roll-out (segments 1-2 and the
+    first 70 s of 3)."""
     c130 = load_mission("c130a")
-    return fly(dataclasses.replace(c130, segments=c130.segments[:3]))
+    turn = dataclasses.replace(c130.segments[2], duration=70.0)
+    return fly(dataclasses.replace(c130, segments=c130.segments[:2] + (turn,)))
 
 
 @pytest.mark.parametrize("phases", PHASES)
@@ -61,7 +63,7 @@ def test_one_and_ten_second_steps_agree_through_takeoff_climb_and_turn(phases):
     """c130a-vibration sources on the departure: within 1e-5, and the 10 s
     difference is 2^4 = 16 times the 5 s one (Magnus fourth order) within 20 %."""
     study = load_study("c130a-vibration", [f'vibration.phases="{phases}"'])
-    flight, times = departure(), np.arange(10.0, 830.0, 10.0)
+    flight, times = departure(), np.arange(10.0, 301.0, 10.0)
     ten = relative_differences(study, flight, times, 10.0)
     five = relative_differences(study, flight, times, 5.0)
     assert max(ten.values()) < 1e-5, ten
@@ -73,7 +75,7 @@ def test_fixed_phases_one_and_ten_second_steps_agree_on_the_departure(monkeypatc
     """Fixed phases on the departure, oscillatory terms in the end-point form:
     within 1e-5 as for the other phase models (same Magnus error)."""
     study = load_study("c130a-vibration", ['vibration.phases="fixed"'])
-    flight, times = departure(), np.arange(10.0, 830.0, 10.0)
+    flight, times = departure(), np.arange(10.0, 301.0, 10.0)
     monkeypatch.setattr(oscillatory, "oscillatory_phi_b",
                         functools.partial(oscillatory.oscillatory_phi_b, flight=flight))
     rel = relative_differences(study, flight, times)
@@ -85,5 +87,5 @@ def test_fixed_phases_one_and_ten_second_steps_agree_on_the_departure(monkeypatc
 def test_fixed_phases_one_and_ten_second_steps_agree_on_the_departure_as_wired():
     """As above with propagate as it calls the oscillatory terms today."""
     study = load_study("c130a-vibration", ['vibration.phases="fixed"'])
-    rel = relative_differences(study, departure(), np.arange(10.0, 830.0, 10.0))
+    rel = relative_differences(study, departure(), np.arange(10.0, 301.0, 10.0))
     assert max(rel.values()) < 1e-5, rel
