@@ -105,7 +105,7 @@ def compare(case, duration: float, core_vibration: bool, max_angle: float = 0.05
 def test_fixed_phases_at_rest_match_the_bruteforce_lyapunov_ode_short():
     """5 s of vibration-15min (fixed phases): every output sigma within 1e-6 of RK4
     on the Lyapunov ODE at 40.8 kHz, vibration in the sensor error columns
-    (measured worst 2e-7, the east tilt, where RK4 itself is at 2e-7)."""
+    (measured worst 1.7e-7, the east tilt, where RK4 itself is at 2e-7)."""
     rel = compare(rest_case(), 5.0, core_vibration=False)
     assert max(rel.values()) < TOLERANCE, rel
 
@@ -128,7 +128,7 @@ def test_fixed_phases_at_rest_match_the_bruteforce_with_the_full_specific_force(
 
 def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce_short(monkeypatch):
     """5 s into the C-130A's turn to 180 (roll-in), c130a-vibration sources,
-    end-point form, max_angle 0.01 rad: within 1e-6 (measured 1e-7)."""
+    end-point form, max_angle 0.01 rad: within 1e-6 (measured 2.0e-7, altitude)."""
     rel = compare(turn_case(False), 5.0, core_vibration=False, max_angle=0.01,
                   monkeypatch=monkeypatch)
     assert max(rel.values()) < TOLERANCE, rel
