@@ -1,0 +1,268 @@
+"""`covins mc --vibration single-rate`: the whole model at 1 kHz with the vibration in F.
+
+References: the model's own F (covins.models) for the specific-force
+expansion; a plain-numpy twin on the dense F for the compiled kernel; the
+covariance (independent numerics: Van Loan and the closed-form oscillatory
+integrals) through sample statistics, with chi-square intervals for fixed
+phases (Gaussian errors) and kurtosis-corrected intervals for uniform phases
+(the intervals of tests/test_montecarlo_vibration.py); the seed's split
+(slow model plus the sinusoidal series, covins.montecarlo.vibration) run by
+run, with the same seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from covins.cli import main
+from covins.covariance.outputs import output_sigma
+from covins.covariance.propagate import propagate
+from covins.montecarlo.check import check_study
+from covins.montecarlo.compare import cross_check, merge
+from covins.montecarlo.runner import (McSpec, _prepared, _series_environment, _series_samples,
+                                      _single_rate_samples, mc_outputs, output_values,
+                                      run_batches)
+from covins.montecarlo.single_rate import (force_expansion, reference_paths,
+                                           simulate_single_rate, vibration_free)
+from covins.study import load_study
+
+#: every source group of the SIGN-III model but the vibration (which follows the g^2 sigmas)
+ALL_SOURCES = ('sources.only=["initial position", "initial velocity", "gyro drift", '
+               '"gyro g-sensitivity", "gyro g^2-sensitivity", "gyro scale factor", '
+               '"gyro misalignment", "accelerometer bias", "accelerometer scale factor", '
+               '"accelerometer misalignment", "baro", "gravity"]')
+
+
+def rest_mission(folder: Path, seconds: float) -> str:
+    path = folder / f"rest{seconds:g}.toml"
+    path.write_text(textwrap.dedent(f"""
+        [mission]
+        name = "rest {seconds:g} s"
+        [start]
+        latitude = "35 deg"
+        longitude = "-90 deg"
+        heading = "0 deg"
+        speed = "0 kt"
+        [[segment]]
+        duration = "{seconds:g} s"
+        maneuver = "straight"
+    """))
+    return f'study.mission="{path}"'
+
+
+def test_force_expansion_reproduces_the_models_F_with_vibration(tmp_path):
+    """F0 + sum_f phi_f(v) G_f against the model's own F evaluated at fbar + v
+    (f^n = fbar^n + C_s^n v), every source on, at a vibration sample that is
+    not one of the probing points: equal to 1e-12 of F's largest entry."""
+    study = load_study("vibration-15min", [rest_mission(tmp_path, 10.0), ALL_SOURCES])
+    model = vibration_free(study.model)
+    drive = model.drive(study.flight.sample(np.array([0.5, 5.0])))
+    F0, G = force_expansion(model, drive)
+    v = np.array([3.1, -7.4, 12.9])          # m/s^2, of the order of the C-130A's tones
+    m = model.evaluate(dataclasses.replace(drive, f_s=drive.f_s + v,
+                                           f_n=drive.f_n + drive.c_sn @ v))
+    direct = np.concatenate([m.core, m.coupling], axis=2)
+    phi = np.array([v[0], v[1], v[2], v[0] ** 2, v[1] ** 2, v[2] ** 2, v[1] * v[2],
+                    v[0] * v[2], v[0] * v[1]])
+    rebuilt = F0 + np.einsum("f,pfij->pij", phi, G)
+    assert np.abs(rebuilt - direct).max() <= 1e-12 * np.abs(direct).max()
+    assert np.abs(G).max() > 0                 # the vibration does enter F
+
+
+def test_compiled_kernel_matches_its_numpy_twin(tmp_path):
+    """Every source on (random walks, Markov states, noise injected at the
+    midpoints of 0.1 s steps), ground alignment, uniform phases, 0.3 s at
+    1 kHz: the numba kernel (sparse vibration entries, constants folded into
+    the drive) equals the dense-F numpy twin to 1e-10 of each state's spread."""
+    study = load_study("vibration-15min", [rest_mission(tmp_path, 10.0), ALL_SOURCES,
+                                           'mission.alignment="ground"'])
+    spec = McSpec("vibration-15min", (), 4, 7, 0.1, 0.1, 4, vibration="single-rate")
+    env = _series_environment(spec, study)
+    times = np.array([0.0, 0.1, 0.2, 0.3])
+    args = (study.model, env, study.flight, times, 0.1, range(4), 7)
+    fast = simulate_single_rate(*args)
+    twin = reference_paths(*args)
+    scale = np.abs(twin).max(axis=(0, 1)) + 1e-300
+    moving = study.model.layout.index("gyro_drift.x")
+    assert np.any(fast[:, -1, moving] != fast[:, 1, moving])     # the noise was injected
+    assert np.all(np.abs(fast - twin) <= 1e-10 * scale)
+
+
+def covariance_check(tmp_path, sets, runs, seconds, other_sets=None):
+    """Single-rate Monte Carlo of vibration-15min at rest for ``seconds`` and
+    its cross-check at level 0.999; with ``other_sets`` also against the
+    covariance of that other study (to show the check can fail)."""
+    sets = [rest_mission(tmp_path, seconds), *sets]
+    spec = McSpec("vibration-15min", tuple(sets), runs, 13, 1.0, seconds / 2, runs // 2,
+                  vibration="single-rate")
+    result = check_study(spec, tmp_path / "mc", "local:2", level=0.999)
+    other = None
+    if other_sets is not None:
+        study = load_study("vibration-15min", [sets[0], *other_sets])
+        cov = propagate(study.model, study.flight, result.times, budget=False)
+        sigma = np.stack([output_sigma(cov, n) for n in result.names], -1)
+        other = cross_check(result.moments, result.names, result.kinds, sigma, level=0.999,
+                            kurtosis_corrected=result.kurtosis_corrected)
+    return result, other
+
+
+def failures(check):
+    return {k: (v["ratio"], v["ratio_ci"], v["mean_ci"]) for k, v in check.items()
+            if not v["pass"]}
+
+
+def assert_fixed_phases_agree(tmp_path, runs, seconds):
+    result, uniform = covariance_check(tmp_path, ['vibration.phases="fixed"'], runs, seconds,
+                                       ['vibration.phases="uniform"'])
+    assert not result.kurtosis_corrected
+    assert not failures(result.check), failures(result.check)
+    assert failures(uniform), "the uniform-phase covariance should be rejected"
+
+
+def assert_uniform_phases_agree(tmp_path, runs, seconds):
+    result, fixed = covariance_check(tmp_path, ['vibration.phases="uniform"'], runs, seconds,
+                                     ['vibration.phases="fixed"'])
+    assert result.kurtosis_corrected
+    kurt = result.moments.kurtosis[-1]
+    tilts = [result.names.index(n) for n in ("tilt_e_arcsec", "tilt_n_arcsec")]
+    assert np.all(kurt[tilts] > 4.0), kurt          # far from Gaussian: chi-square would not hold
+    assert not failures(result.check), failures(result.check)
+    assert failures(fixed), "the fixed-phase covariance should be rejected"
+
+
+def test_fixed_phase_single_rate_agrees_with_the_covariance(tmp_path):
+    """Fixed phases (the study's, from phase_seed), 200 runs of 60 s: the
+    covariance (rectified constant plus every oscillatory term integrated
+    exactly) inside every chi-square interval at 0.999, every mean consistent
+    with zero; the uniform-phase covariance is rejected by the same runs."""
+    assert_fixed_phases_agree(tmp_path, 200, 60.0)
+
+
+def test_uniform_phase_single_rate_agrees_with_the_covariance(tmp_path):
+    """Uniform independent phases, 200 runs of 60 s: kurtosis above 4 in the
+    tilts, the covariance inside every kurtosis-corrected interval at 0.999
+    and every mean consistent with zero; the fixed-phase covariance rejected."""
+    assert_uniform_phases_agree(tmp_path, 200, 60.0)
+
+
+@pytest.mark.slow
+def test_single_rate_agrees_with_the_covariance_over_two_minutes(tmp_path):
+    """The same checks with 600 runs of 120 s each."""
+    assert_fixed_phases_agree(tmp_path / "fixed", 600, 120.0)
+    assert_uniform_phases_agree(tmp_path / "uniform", 600, 120.0)
+
+
+def split_and_single_rate(tmp_path, sets, runs, seconds):
+    sets = (rest_mission(tmp_path, seconds), *sets)
+    spec = McSpec("vibration-15min", sets, runs, 13, 1.0, seconds / 2, runs)
+    study, times = _prepared(spec.study, spec.overrides, spec.step, spec.output_step)
+    traj = study.flight.sample(times)
+    split = output_values(study, _series_samples(study, times, spec, 0), traj)[:, -1]
+    single = output_values(study, _single_rate_samples(study, times, spec, 0), traj)[:, -1]
+    names = mc_outputs(study)
+    return names, np.abs(single - split).max(axis=0), split.std(axis=0)
+
+
+@pytest.mark.parametrize("phases", ["fixed", "uniform"])
+def test_single_rate_follows_the_split_run_by_run(tmp_path, phases):
+    """Same seed, 20 runs of 60 s, the g^2 terms alone: the same D, phases and
+    initial states in both. The split leaves out the vibration in the core's
+    f^n x phi: an oscillation A phi / w in velocity and, with the tilts'
+    oscillation D fbar A / w, a rectified velocity drift A^2 D fbar / w (the
+    seed left both out). Against the horizontal error g phi T / 2 that is of
+    order 4 / (w_1 T) = 2.1e-4 (w_1 = 2 pi 51 Hz, T = 60 s); the bound is five
+    times that, of the largest spread of each kind (horizontal position,
+    horizontal velocity: one axis's rectified drift can nearly cancel with
+    fixed phases, while the left-out terms follow the tilts of all axes).
+    Measured: 1.2e-4 to 5e-4. Altitude (the split drives it only through the
+    earth rate) within 1e-2 of its spread (measured 2.8e-3 and 4.9e-3); the
+    tilts and azimuth see the same forcing in both, within 1e-5 (RK4 and the
+    hold of the core; measured 2.5e-6)."""
+    names, diff, spread = split_and_single_rate(tmp_path, [f'vibration.phases="{phases}"'],
+                                                20, 60.0)
+    kind = {"north_ft": "position", "east_ft": "position", "radial_ft": "position",
+            "vel_e_fps": "velocity", "vel_n_fps": "velocity", "alt_ft": "alt",
+            "tilt_e_arcsec": "tilt", "tilt_n_arcsec": "tilt", "azimuth_arcmin": "azimuth"}
+    scale = {k: max(s for n, s in zip(names, spread) if kind[n] == k) for k in kind.values()}
+    bound = {"position": 5 * 4 / (2 * math.pi * 51 * 60), "alt": 1e-2, "tilt": 1e-5,
+             "azimuth": 1e-5}
+    bound["velocity"] = bound["position"]
+    for name, d in zip(names, diff):
+        assert d <= bound[kind[name]] * scale[kind[name]], (name, d / scale[kind[name]])
+
+
+def test_single_rate_follows_the_split_with_every_source_and_noise(tmp_path):
+    """Every source on (random walks and Markov states driven by noise): the
+    noise draws and initial states are the slow simulator's, so the runs
+    still agree to 1e-4 of the spread (measured at most 1.3e-5): the terms
+    linear in the vibration (g-sensitive gyro, accelerometer scale factor
+    and misalignment), which only the single-rate run carries, are bounded
+    oscillations sigma A / w."""
+    names, diff, spread = split_and_single_rate(
+        tmp_path, ['vibration.phases="uniform"', ALL_SOURCES], 20, 60.0)
+    assert np.all(diff <= 1e-4 * spread), dict(zip(names, diff / spread))
+
+
+def test_statistics_do_not_depend_on_workers_or_batches(tmp_path):
+    """Same seed, 6 runs of 5 s, every source, diffusing phases: 1 and 2
+    workers (batches of 2) give identical moments; batches of 3 give
+    identical per-run values (each run's streams come from its spawn keys)
+    and the same moments to rounding (Chan merges in another grouping)."""
+    sets = (rest_mission(tmp_path, 5.0), 'vibration.phases="diffusing"', ALL_SOURCES)
+
+    def run(executor, batch, name):
+        spec = McSpec("vibration-15min", sets, 6, 21, 1.0, 5.0, batch, vibration="single-rate")
+        batches = run_batches(spec, tmp_path / name, executor)
+        return merge(batches), np.concatenate([b.final for b in batches])
+
+    one, final_one = run("local:1", 2, "a")
+    two, final_two = run("local:2", 2, "b")
+    three, final_three = run("local:1", 3, "c")
+    assert np.array_equal(one.mean, two.mean) and np.array_equal(one.m2, two.m2)
+    assert np.array_equal(final_one, final_two) and np.array_equal(final_one, final_three)
+    # other batches merge in another order: the same to rounding
+    assert np.allclose(one.m2, three.m2, rtol=1e-12, atol=0)
+    assert np.all(one.m2[-1] > 0)
+
+
+@pytest.mark.parametrize("case, message", [
+    ("rate", "cannot resolve the 459 Hz tone of 'C-130A'"),
+    ("no-vibration", "--vibration single-rate needs a study with vibration"),
+    ("builtin-no-vibration", "--vibration single-rate needs a study with vibration"),
+    ("injection", "is not a whole number of samples at 1000 Hz"),
+    ("nonlinear", "the linear truth with --vibration single-rate"),
+    ("fixed-equivalent", "use --vibration series or single-rate"),
+])
+def test_bad_single_rate_input_is_a_clear_error(tmp_path, capsys, case, message):
+    """Refused before any batch, with the message naming the problem, and
+    nothing written."""
+    study = "vibration-15min"
+    sets = [rest_mission(tmp_path, 10.0)]
+    extra = ["--vibration", "single-rate", "--step", "1", "--output-step", "10"]
+    if case == "rate":
+        extra += ["--rate", "800"]
+    elif case == "no-vibration":
+        sets.append('vibration.model="none"')
+    elif case == "builtin-no-vibration":
+        study, sets = "c130a-total", []
+    elif case == "injection":
+        extra = ["--vibration", "single-rate", "--step", "0.001", "--output-step", "10"]
+    elif case == "nonlinear":
+        extra += ["--truth", "nonlinear"]
+    elif case == "fixed-equivalent":
+        sets.append('vibration.phases="fixed"')
+        extra = extra[2:]
+    folder = tmp_path / "o"
+    argv = ["mc", study, "--runs", "4", "--out", str(folder), "--executor", "local:1", *extra]
+    for s in sets:
+        argv += ["--set", s]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err, err
+    assert not (folder / "batches").exists() or not any((folder / "batches").iterdir())
