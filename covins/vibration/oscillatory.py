@@ -82,7 +82,7 @@ def harmonic_step_integral(nu, t0, h, A, phi_a, b) -> np.ndarray:
     return acc * np.exp(jn * t0)[:, None, None]
 
 
-def summed_step_integral(nu, t0, h, A, phi_a, coeff) -> np.ndarray:
+def summed_step_integral(nu, t0, h, A, phi_a, coeff, row0: int = 3) -> np.ndarray:
     """2 Re sum_k harmonic_step_integral(nu_k, t0, h, A, phi_a, coeff[:, :, k]), real (N, nc, m).
 
     The same closed form summed over the harmonics first: with the Neumann
@@ -101,12 +101,19 @@ def summed_step_integral(nu, t0, h, A, phi_a, coeff) -> np.ndarray:
     t0, h : ndarray (N,)
     A, phi_a : ndarray (N, nc, nc)
     coeff : ndarray (N, M, r, m) complex
-        b_k on the core's velocity and tilt rows (3..8; r = 6), where the
-        vibration enters; the other rows of b_k are zero.
+        b_k on the core rows row0..row0 + r - 1 (velocity and tilt, 3..8, by
+        default), where the vibration enters; the other rows of b_k are zero.
+    row0 : int
     """
+    full = np.zeros((t0.size, 2, 4, A.shape[-1], coeff.shape[-1]))
+    _add_sums(full, nu, t0, h, coeff, row0, slice(None))
+    return _horner(full, A, phi_a)
+
+
+def _add_sums(full, nu, t0, h, coeff, row0: int, cols) -> None:
+    """full[:, 0 or 1, n, row0:row0 + r, cols] += u_n or w_n of summed_step_integral."""
     nu = np.asarray(nu, dtype=float)
     n, M, r, m = coeff.shape
-    nc = A.shape[-1]
     jn = 1j * nu[None, :]
     power = (1.0 / jn) ** np.arange(1, 5)[:, None]                 # (4, M)
     start = np.exp(jn * t0[:, None])
@@ -118,8 +125,11 @@ def summed_step_integral(nu, t0, h, A, phi_a, coeff) -> np.ndarray:
     # contiguous parts: matmul on strided views falls back to a slow loop
     re, im = np.ascontiguousarray(flat.real), np.ascontiguousarray(flat.imag)
     sums = 2 * (np.ascontiguousarray(weights.real) @ re - np.ascontiguousarray(weights.imag) @ im)
-    full = np.zeros((n, 2, 4, nc, m))
-    full[:, :, :, 3:3 + r] = sums.reshape(n, 2, 4, r, m)
+    full[:, :, :, row0:row0 + r, cols] += sums.reshape(n, 2, 4, r, m)
+
+
+def _horner(full, A, phi_a) -> np.ndarray:
+    """sum_{n=0}^{3} A^n (u_n - phi_a w_n) from full = (u, w) (N, 2, 4, nc, m)."""
     u, w = full[:, 0], full[:, 1]
     acc = u[:, 3] - phi_a @ w[:, 3]
     for k in (2, 1, 0):                 # Horner in A
@@ -319,9 +329,43 @@ def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a, flight=None) -> np.nd
     if flight is not None:
         extra[:, :, affected] = _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a)
         return extra
-    coeff, live = _tone_columns(model, blocks, vt, drive)
-    if live.any():
-        harmonics = np.nonzero(live)[0] + 1
-        extra[:, :, affected] = summed_step_integral(harmonics * w0, t0, h,
-                                                     omega_a / h[:, None, None], phi_a, coeff)
+    full = np.zeros((n, 2, 4, nc, affected.size))
+    if _grouped_sums(full, model, blocks, vt, w0, drive, t0, h):
+        extra[:, :, affected] = _horner(full, omega_a / h[:, None, None], phi_a)
     return extra
+
+
+def _grouped_sums(full, model, blocks, vt, w0, drive, t0, h) -> bool:
+    """The harmonic sums of summed_step_integral block by block, each with only
+    its three rows (tilt for gyros, velocity for accelerometers) and its live
+    harmonics (2K for the anisoelastic products, K for the linear columns);
+    False when no harmonic has a term."""
+    from covins.vibration.rectification import PAIRS
+
+    layout = model.layout
+    probe, pos, any_term = None, 0, False
+    for block in blocks:
+        width = layout[block.name].stop - layout[block.name].start
+        cols = slice(pos, pos + width)
+        pos += width
+        if block.type.name == "gyro_g2":
+            g2 = np.stack([_product_coefficients(vt, drive.f_s, a, b)[:, 1:] for a, b in PAIRS],
+                          -1)                                              # (N, 2K, 3)
+            live = np.any(g2 != 0, axis=(0, 2))
+            if not live.any():
+                continue
+            coeff = -drive.c_sn[:, None, :, :] * g2[:, live, None, :]      # (N, M, 3 rows, 3)
+            _add_sums(full, (np.nonzero(live)[0] + 1) * w0, t0, h, coeff, 6, cols)
+        else:
+            live = np.any(vt[:, 1:] != 0, axis=0)
+            if not live.any():
+                continue
+            probe = _unit_probe(drive) if probe is None else probe
+            unit = block.type.columns(probe)                              # (3 axes, 3, nb)
+            c = np.einsum("ak,asj->ksj", vt[:, 1:][:, live], unit)          # (M, 3, nb)
+            row0, sign = (6, -1.0) if block.type.target == "gyro" else (3, 1.0)
+            c_sn = sign * drive.c_sn[:, None]
+            coeff = c_sn @ c.real + 1j * (c_sn @ c.imag)                    # (N, M, 3, nb)
+            _add_sums(full, (np.nonzero(live)[0] + 1) * w0, t0, h, coeff, row0, cols)
+        any_term = True
+    return any_term
