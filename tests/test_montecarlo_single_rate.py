@@ -40,6 +40,7 @@ ALL_SOURCES = ('sources.only=["initial position", "initial velocity", "gyro drif
 
 
 def rest_mission(folder: Path, seconds: float) -> str:
+    folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"rest{seconds:g}.toml"
     path.write_text(textwrap.dedent(f"""
         [mission]
