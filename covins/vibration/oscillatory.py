@@ -148,59 +148,6 @@ def _unit_probe(drive):
     return dataclasses.replace(drive, **fields)
 
 
-def _live_harmonics(blocks, vt, drive) -> np.ndarray:
-    """Which harmonics k = 1..2K (at k - 1) have a term in ``drive``."""
-    from covins.vibration.rectification import PAIRS
-
-    K = vt.shape[1] - 1
-    live = np.zeros(2 * K, dtype=bool)
-    for block in blocks:
-        if block.type.name == "gyro_g2":
-            for a, b in PAIRS:
-                live |= np.any(_product_coefficients(vt, drive.f_s, a, b)[:, 1:] != 0, axis=0)
-        else:
-            live[:K] |= np.any(vt[:, 1:] != 0, axis=0)
-    return live
-
-
-def _tone_columns(model, blocks, vt, drive, live=None):
-    """b_k (N, M, 6, m) on the velocity and tilt rows for the live harmonics
-    (a boolean mask over k = 1..2K; None: those with a term in ``drive``)."""
-    from covins.vibration.rectification import PAIRS
-
-    K = vt.shape[1] - 1
-    layout, n = model.layout, len(drive)
-    g2 = [_product_coefficients(vt, drive.f_s, a, b)[:, 1:] for a, b in PAIRS]  # (N, 2K) each
-    if live is None:
-        live = np.zeros(2 * K, dtype=bool)       # harmonics with a term (k at index k - 1)
-        for block in blocks:
-            if block.type.name == "gyro_g2":
-                live |= np.any(np.stack(g2) != 0, axis=(0, 1))
-            else:
-                live[:K] |= np.any(vt[:, 1:] != 0, axis=0)
-    index = np.cumsum(live) - 1                   # position of each live harmonic
-    width_all = sum(layout[b.name].stop - layout[b.name].start for b in blocks)
-    coeff = np.zeros((n, int(live.sum()), 6, width_all), dtype=complex)
-    att, vel = slice(3, 6), slice(0, 3)           # tilt, velocity rows in coeff
-    low = index[:K][live[:K]]                     # live harmonics k <= K
-    probe = None
-    pos = 0
-    for block in blocks:
-        width = layout[block.name].stop - layout[block.name].start
-        if block.type.name == "gyro_g2":
-            for i, coef in enumerate(g2):
-                coeff[:, :, att, pos + i] = -coef[:, live, None] * drive.c_sn[:, None, :, i]
-        elif low.size:
-            probe = _unit_probe(drive) if probe is None else probe
-            unit = block.type.columns(probe)                              # (3 axes, 3, nb)
-            c = np.einsum("ak,asj->ksj", vt[:, 1:][:, live[:K]], unit)      # (k live, 3, nb)
-            rows, sign = (att, -1.0) if block.type.target == "gyro" else (vel, 1.0)
-            c_sn = sign * drive.c_sn[:, None]
-            coeff[:, low, rows, pos:pos + width] = c_sn @ c.real + 1j * (c_sn @ c.imag)
-        pos += width
-    return coeff, live
-
-
 def slaved_response(nu, t, A, dA, b, db, d2b) -> np.ndarray:
     """y(t) = 2 Re sum_k p_k(t) e^{j nu_k t}, real (N, nc, m): the particular solution
     of x' = A(t) x + 2 Re sum_k b_k(t) e^{j nu_k t} that follows the slow coefficients.
@@ -229,9 +176,10 @@ def slaved_response(nu, t, A, dA, b, db, d2b) -> np.ndarray:
     return _slaved_from_sums(A, dA, Sb, Sd, S2)
 
 
-def _harmonic_sums(nu, t, arrays, nc: int) -> np.ndarray:
+def _harmonic_sums(nu, t, arrays, nc: int, row0: int = 3) -> np.ndarray:
     """S_q = 2 Re sum_k e^{j nu_k t} x_k / (j nu_k)^q, q = 1..4, for each x of
-    ``arrays`` ((N, M, 6, m) complex, rows 3..8): real (len, N, 4, nc, m)."""
+    ``arrays`` ((N, M, r, m) complex, core rows row0..row0 + r - 1): real
+    (len, N, 4, nc, m)."""
     n, M, r, m = arrays[0].shape
     jn = 1j * np.asarray(nu, dtype=float)[None, :]
     weights = np.exp(jn * t[:, None])[:, None, :] * ((1.0 / jn) ** np.arange(1, 5)[:, None])[None]
@@ -240,7 +188,7 @@ def _harmonic_sums(nu, t, arrays, nc: int) -> np.ndarray:
     sums = 2 * (np.ascontiguousarray(weights.real) @ re
                 - np.ascontiguousarray(weights.imag) @ im)                  # (N, 4, len r m)
     out = np.zeros((len(arrays), n, 4, nc, m))
-    out[:, :, :, 3:3 + r] = np.moveaxis(sums.reshape(n, 4, len(arrays), r, m), 2, 0)
+    out[:, :, :, row0:row0 + r] = np.moveaxis(sums.reshape(n, 4, len(arrays), r, m), 2, 0)
     return out
 
 
@@ -253,6 +201,18 @@ def _slaved_from_sums(A, dA, Sb, Sd, S2) -> np.ndarray:
     y -= dA @ Sb[:, 2] + dA @ (A @ Sb[:, 3]) + 2 * (A @ (dA @ Sb[:, 3]))   # L^{-2} A' L^{-1} b
     y += S2[:, 2] + 3 * (A @ S2[:, 3])                                       # L^{-3} b''
     return y
+
+
+def _point_sums(model, blocks, vt, w0, drive, t, width: int) -> np.ndarray:
+    """S_q (N, 4, nc, width) of :func:`slaved_response` for b_k of ``drive`` at t,
+    block by block (see :func:`_grouped_sums`)."""
+    out = np.zeros((t.size, 4, model.n_core, width))
+
+    def add(nu, coeff, row0, cols):
+        out[..., cols] += _harmonic_sums(nu, t, (coeff,), model.n_core, row0)[0]
+
+    _grouped_sums(add, model, blocks, vt, w0, drive)
+    return out
 
 
 #: Time step of the central differences for b' and A', s.
@@ -270,6 +230,7 @@ def _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a) -> np.ndarray:
     keys = np.column_stack([np.concatenate([ph, ph]), np.concatenate([t0, t0 + h])])
     points, inverse = np.unique(keys, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
+    width = sum(model.layout[b.name].stop - model.layout[b.name].start for b in blocks)
     y = None
     for p in np.unique(points[:, 0]).astype(int):
         sel = np.nonzero(points[:, 0] == p)[0]
@@ -278,14 +239,9 @@ def _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a) -> np.ndarray:
         # except within _DELTA of the flight's ends)
         c = np.clip(t, _DELTA, flight.duration - _DELTA)
         drives = [model.drive(flight.sample(x, phase=p)) for x in (c - _DELTA, c, c + _DELTA)]
-        live = np.zeros(2 * (vt.shape[1] - 1), dtype=bool)
-        for d in drives:
-            live |= _live_harmonics(blocks, vt, d)
-        nu = (np.nonzero(live)[0] + 1) * w0
         # b enters linearly: differences of the harmonic sums are the sums of the
         # differences (the weights e^{j nu t} / (j nu)^q at t itself)
-        S_lo, S_c, S_hi = _harmonic_sums(nu, t, [_tone_columns(model, blocks, vt, d, live)[0]
-                                                 for d in drives], model.n_core)
+        S_lo, S_c, S_hi = (_point_sums(model, blocks, vt, w0, d, t, width) for d in drives)
         A_lo, A_c, A_hi = (core_dynamics(d, model.earth, model.baro) for d in drives)
         dS, d2S = (S_hi - S_lo) / (2 * _DELTA), (S_hi - 2 * S_c + S_lo) / _DELTA**2
         dA, d2A = (A_hi - A_lo) / (2 * _DELTA), (A_hi - 2 * A_c + A_lo) / _DELTA**2
@@ -304,11 +260,11 @@ def _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a) -> np.ndarray:
 def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a, flight=None) -> np.ndarray:
     """Additions to phi_b (N, n_c, n_s) from the oscillatory vibration terms.
 
-    The tone coefficients b_k of every affected column (module docstring) are
-    gathered as one (N, harmonics, rows, columns) array, harmonics without a
-    term left out, and integrated over the step at once. The columns linear in
-    f depend on f alone, so they are the columns at the three unit vectors
-    (one probe) combined with v~_k.
+    The tone coefficients b_k (module docstring) are summed over the harmonics
+    block by block (:func:`summed_step_integral`; each block only on its three
+    rows and its live harmonics) and the matrix products applied once. The
+    columns linear in f depend on f alone, so they are the columns at the
+    three unit vectors (one probe) combined with v~_k.
 
     With ``flight`` (the :class:`~covins.profile.Flight` of the steps) the
     coefficients are not held at their mid-step value ``drive``: the response
@@ -330,16 +286,20 @@ def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a, flight=None) -> np.nd
         extra[:, :, affected] = _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a)
         return extra
     full = np.zeros((n, 2, 4, nc, affected.size))
-    if _grouped_sums(full, model, blocks, vt, w0, drive, t0, h):
+    def add(nu, coeff, row0, cols):
+        _add_sums(full, nu, t0, h, coeff, row0, cols)
+
+    if _grouped_sums(add, model, blocks, vt, w0, drive):
         extra[:, :, affected] = _horner(full, omega_a / h[:, None, None], phi_a)
     return extra
 
 
-def _grouped_sums(full, model, blocks, vt, w0, drive, t0, h) -> bool:
+def _grouped_sums(add, model, blocks, vt, w0, drive) -> bool:
     """The harmonic sums of summed_step_integral block by block, each with only
     its three rows (tilt for gyros, velocity for accelerometers) and its live
-    harmonics (2K for the anisoelastic products, K for the linear columns);
-    False when no harmonic has a term."""
+    harmonics (2K for the anisoelastic products, K for the linear columns),
+    passed as add(nu, b_k (N, M, 3, nb), first row, columns); False when no
+    harmonic has a term."""
     from covins.vibration.rectification import PAIRS
 
     layout = model.layout
@@ -355,7 +315,7 @@ def _grouped_sums(full, model, blocks, vt, w0, drive, t0, h) -> bool:
             if not live.any():
                 continue
             coeff = -drive.c_sn[:, None, :, :] * g2[:, live, None, :]      # (N, M, 3 rows, 3)
-            _add_sums(full, (np.nonzero(live)[0] + 1) * w0, t0, h, coeff, 6, cols)
+            add((np.nonzero(live)[0] + 1) * w0, coeff, 6, cols)
         else:
             live = np.any(vt[:, 1:] != 0, axis=0)
             if not live.any():
@@ -366,6 +326,6 @@ def _grouped_sums(full, model, blocks, vt, w0, drive, t0, h) -> bool:
             row0, sign = (6, -1.0) if block.type.target == "gyro" else (3, 1.0)
             c_sn = sign * drive.c_sn[:, None]
             coeff = c_sn @ c.real + 1j * (c_sn @ c.imag)                    # (N, M, 3, nb)
-            _add_sums(full, (np.nonzero(live)[0] + 1) * w0, t0, h, coeff, row0, cols)
+            add((np.nonzero(live)[0] + 1) * w0, coeff, row0, cols)
         any_term = True
     return any_term
