@@ -177,8 +177,9 @@ class _Prepared:
     steps: int
     hold: int
     F0: np.ndarray             # (P, nc, m) core rows, kernel column order
-    G: np.ndarray              # (P, 9, nc, m)
+    entries: tuple             # vibration coefficients: row, column, factor (E,), values (P, E)
     decay: np.ndarray          # (P, nd)
+    knots: np.ndarray          # (P,) the hold intervals' midpoints, s
     x0: np.ndarray             # (R, m)
     inject: np.ndarray         # (J,) step indices
     inc: np.ndarray            # (R, J, nd)
@@ -245,22 +246,45 @@ def _prepare(model, env, flight, times, step, runs, seed, rate, phases, phase_st
     P = max(1, -(-steps // hold))
     mid = np.minimum((np.arange(P) * hold + np.minimum(hold, steps - np.arange(P) * hold) / 2)
                      * h, float(flight.duration))
-    drive = slow.drive(flight.sample(mid))
-    F0, G = force_expansion(slow, drive)
-    dd = slow.evaluate(drive).decay[:, np.array(dyn, dtype=np.int64) - nc]
-    return _Prepared(slow, order, nc, len(dyn), h, steps, hold, F0[:, :, order],
-                     G[:, :, :, order], dd.reshape(P, len(dyn)), x0[:, order], inject, inc,
-                     amp_c, np.exp(1j * env.omega * h / 2), record, every, float(phase_step),
+    F0, entries, dd = _slow_parts(slow, flight, mid, order, np.array(dyn, dtype=np.int64) - nc)
+    return _Prepared(slow, order, nc, len(dyn), h, steps, hold, F0, entries,
+                     dd.reshape(P, len(dyn)), mid, x0[:, order], inject, inc, amp_c,
+                     np.exp(1j * env.omega * h / 2), record, every, float(phase_step),
                      wander_seed)
 
 
-def _entries(G: np.ndarray, cols: np.ndarray):
-    """The nonzero coefficients of G (P, 9, nc, m) in the columns ``cols``, as
-    (row, column, factor) and values (P, E)."""
-    sub = G[:, :, :, cols]
-    f, i, j = np.nonzero(np.any(sub != 0.0, axis=0))
-    return (i.astype(np.int64), j.astype(np.int64), f.astype(np.int64),
-            np.ascontiguousarray(sub[:, f, i, j]))
+def _slow_parts(slow, flight, knots, order, dyn, chunk: int = 256):
+    """F0 (P, nc, m), the nonzero vibration coefficients and the decay (P, nd) at
+    the knots, in the kernel's column order; computed ``chunk`` knots at a time
+    so that the dense G (9 nc m per knot) is never held for the whole window."""
+    F0, dd, parts = [], [], []
+    for lo in range(0, knots.size, chunk):
+        drive = slow.drive(flight.sample(knots[lo:lo + chunk]))
+        f0, g = force_expansion(slow, drive)
+        F0.append(f0[:, :, order])
+        dd.append(slow.evaluate(drive).decay[:, dyn])
+        g = g[:, :, :, order]
+        mask = np.any(g != 0.0, axis=0)
+        parts.append((mask, g[:, mask]))
+    union = np.zeros_like(parts[0][0])
+    for mask, _ in parts:
+        union |= mask
+    values = []
+    for mask, v in parts:             # each chunk's values on the union pattern
+        out = np.zeros((v.shape[0], int(union.sum())))
+        out[:, mask[union]] = v
+        values.append(out)
+    f, i, j = np.nonzero(union)
+    entries = (i.astype(np.int64), j.astype(np.int64), f.astype(np.int64),
+               np.concatenate(values))
+    return np.concatenate(F0), entries, np.concatenate(dd)
+
+
+def _split_entries(entries, lo: int, hi: int):
+    """The entries in columns [lo, hi), their columns counted from lo."""
+    row, col, fac, val = entries
+    keep = (col >= lo) & (col < hi)
+    return row[keep], col[keep] - lo, fac[keep], np.ascontiguousarray(val[:, keep])
 
 
 def simulate_single_rate(model: ErrorModel, env, flight, times, step: float, runs, seed: int,
@@ -296,9 +320,8 @@ def simulate_single_rate(model: ErrorModel, env, flight, times, step: float, run
                  phase_interval)
     nc, nd = p.nc, p.nd
     m = p.order.size
-    core_dyn = np.arange(nc + nd)
-    e_row, e_col, e_fac, e_val = _entries(p.G, core_dyn)
-    k_row, k_col, k_fac, k_val = _entries(p.G, np.arange(nc + nd, m))
+    e_row, e_col, e_fac, e_val = _split_entries(p.entries, 0, nc + nd)
+    k_row, k_col, k_fac, k_val = _split_entries(p.entries, nc + nd, m)
     out = np.zeros((len(runs), p.record.size, nc + nd))
     advance(p.h, p.steps, p.hold, np.ascontiguousarray(p.F0[:, :, :nc]),
             np.ascontiguousarray(p.F0[:, :, nc:nc + nd]), np.ascontiguousarray(p.decay),
@@ -324,9 +347,11 @@ def reference_paths(model: ErrorModel, env, flight, times, step: float, runs, se
                     rate: float = 1000.0, phases: str = "uniform") -> np.ndarray:
     """Plain-numpy twin of :func:`simulate_single_rate` (no wander), for tests.
 
-    The same prepared arrays, but the dense F = F0 + sum_f phi_f G_f of every
-    run built at each stage point with numpy (runs vectorised, a Python loop
-    over samples), the constants kept in the state: slow, for short windows.
+    The same draws (initial states, noise, phases) and hold intervals, but the
+    expansion of F evaluated afresh and dense, F = F0 + sum_f phi_f G_f built
+    for every run at each stage point with numpy (runs vectorised, a Python
+    loop over samples), the constants kept in the state: slow, for short
+    windows.
     """
     runs = list(runs)
     p = _prepare(model, env, flight, times, step, runs, seed, rate, phases, 0.0, 0.0)
@@ -335,6 +360,8 @@ def reference_paths(model: ErrorModel, env, flight, times, step: float, runs, se
     omega = env.omega
     decay = np.zeros((p.decay.shape[0], m))
     decay[:, nc:nc + nd] = p.decay
+    F0, G = force_expansion(p.slow, p.slow.drive(flight.sample(p.knots)))
+    F0, G = F0[:, :, p.order], G[:, :, :, p.order]
     x = p.x0.copy()
     out = np.zeros((len(runs), p.record.size, m))
     rec = {int(n): i for i, n in enumerate(p.record)}
@@ -346,7 +373,7 @@ def reference_paths(model: ErrorModel, env, flight, times, step: float, runs, se
         v = np.real(np.einsum("rak,k->ra", p.amp_c, np.exp(1j * omega * t)))
         phi = np.stack([v[:, 0], v[:, 1], v[:, 2], v[:, 0] ** 2, v[:, 1] ** 2, v[:, 2] ** 2,
                         v[:, 1] * v[:, 2], v[:, 0] * v[:, 2], v[:, 0] * v[:, 1]], -1)
-        F = p.F0[q][None] + np.einsum("rf,fij->rij", phi, p.G[q])
+        F = F0[q][None] + np.einsum("rf,fij->rij", phi, G[q])
         dx = np.zeros_like(y)
         dx[:, :nc] = np.einsum("rij,rj->ri", F, y)
         dx[:, nc:] = decay[q][None, nc:] * y[:, nc:]

@@ -57,6 +57,30 @@ def rest_mission(folder: Path, seconds: float) -> str:
     return f'study.mission="{path}"'
 
 
+def turn_mission(folder: Path, seconds: float = 60.0) -> str:
+    """200 kt at 1000 ft, 5 s straight, then a 0.5 g turn through 120 deg."""
+    path = folder / "turn.toml"
+    path.write_text(textwrap.dedent(f"""
+        [mission]
+        name = "turn"
+        [start]
+        latitude = "35 deg"
+        longitude = "-90 deg"
+        altitude = "1000 ft"
+        heading = "0 deg"
+        speed = "200 kt"
+        [[segment]]
+        duration = "5 s"
+        maneuver = "straight"
+        [[segment]]
+        duration = "{seconds - 5:g} s"
+        maneuver = "turn"
+        angle = "120 deg"
+        normal_acceleration = "0.5 g"
+    """))
+    return str(path)
+
+
 def test_force_expansion_reproduces_the_models_F_with_vibration(tmp_path):
     """F0 + sum_f phi_f(v) G_f against the model's own F evaluated at fbar + v
     (f^n = fbar^n + C_s^n v), every source on, at a vibration sample that is
@@ -74,6 +98,30 @@ def test_force_expansion_reproduces_the_models_F_with_vibration(tmp_path):
     rebuilt = F0 + np.einsum("f,pfij->pij", phi, G)
     assert np.abs(rebuilt - direct).max() <= 1e-12 * np.abs(direct).max()
     assert np.abs(G).max() > 0                 # the vibration does enter F
+
+
+def test_slow_parts_do_not_depend_on_the_chunking(tmp_path):
+    """The vibration coefficients gathered 3 knots at a time (each chunk with
+    its own nonzero pattern, merged on their union) equal those of one chunk,
+    on a window whose pattern changes (rest, then a 0.5 g turn)."""
+    from covins.montecarlo.single_rate import _slow_parts
+
+    study = load_study("vibration-15min", [ALL_SOURCES, f'study.mission="{turn_mission(tmp_path)}"'])
+    model = vibration_free(study.model)
+    knots = np.linspace(0.0, 20.0, 11)
+    order = np.arange(model.layout.size)
+    dyn = np.arange(model.layout.size - model.n_core)     # decay columns: non-core states
+
+    def dense(chunk):
+        F0, (row, col, fac, val), dd = _slow_parts(model, study.flight, knots, order, dyn, chunk)
+        G = np.zeros((knots.size, 9) + F0.shape[1:])
+        G[:, fac, row, col] = val
+        return F0, G, dd
+
+    one, three = dense(1000), dense(3)
+    for a, b in zip(one, three):
+        assert np.array_equal(a, b)
+    assert np.abs(one[1]).max() > 0
 
 
 def test_compiled_kernel_matches_its_numpy_twin(tmp_path):
@@ -157,6 +205,24 @@ def test_single_rate_agrees_with_the_covariance_over_two_minutes(tmp_path):
     """The same checks with 600 runs of 120 s each."""
     assert_fixed_phases_agree(tmp_path / "fixed", 600, 120.0)
     assert_uniform_phases_agree(tmp_path / "uniform", 600, 120.0)
+
+
+@pytest.mark.slow
+def test_single_rate_agrees_with_the_covariance_in_a_turn(tmp_path):
+    """200 runs of 60 s at 200 kt, 55 s of them in a 0.5 g turn (C_s^n and
+    fbar changing, the hold of the slow parts exercised): fixed phases with
+    the g^2 terms (chi-square), and uniform phases with every source and its
+    noise (kurtosis-corrected intervals), each covariance sigma inside its
+    99.9 % interval and every mean consistent with zero (measured ratios 1.06
+    to 1.12 and 0.88 to 1.09)."""
+    mission = f'study.mission="{turn_mission(tmp_path)}"'
+    for name, sets in (("fixed", [mission, 'vibration.phases="fixed"']),
+                       ("every", [mission, 'vibration.phases="uniform"', ALL_SOURCES])):
+        spec = McSpec("vibration-15min", tuple(sets), 200, 13, 1.0, 30.0, 100,
+                      vibration="single-rate")
+        result = check_study(spec, tmp_path / name, "local:2", level=0.999)
+        assert result.kurtosis_corrected == (name == "every")
+        assert not failures(result.check), (name, failures(result.check))
 
 
 def split_and_single_rate(tmp_path, sets, runs, seconds):
