@@ -276,6 +276,36 @@ def test_single_rate_follows_the_split_with_every_source_and_noise(tmp_path):
     assert np.all(diff <= 1e-4 * spread), dict(zip(names, diff / spread))
 
 
+def test_mc_command_runs_the_single_rate_simulation(tmp_path, capsys):
+    """covins mc --vibration single-rate --json: the summary names the method,
+    phases and rate, and its final sample sigmas are those of the library's
+    simulate_single_rate for the same seed and runs (computed here directly)."""
+    import json
+
+    sets = [rest_mission(tmp_path, 10.0)]
+    out = tmp_path / "mc"
+    assert main(["mc", "vibration-15min", "--runs", "6", "--seed", "4", "--out", str(out),
+                 "--vibration", "single-rate", "--executor", "local:1", "--batch-size", "3",
+                 "--step", "1", "--output-step", "10", "--json", "--set", sets[0]]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["vibration"] == {"method": "single-rate", "phases": "uniform",
+                                    "rate_hz": 1000.0}
+    study = load_study("vibration-15min", sets)
+    spec = McSpec("vibration-15min", tuple(sets), 6, 4, 1.0, 10.0, 3)
+    env = _series_environment(spec, study)
+    times = np.array([0.0, 10.0])
+    direct = simulate_single_rate(study.model, env, study.flight, times, 1.0, range(6), 4)
+    values = output_values(study, direct, study.flight.sample(times))[:, -1]
+    from covins.units import from_si
+
+    for o, name in enumerate(mc_outputs(study)):
+        unit = summary["units"][name]
+        expected = (np.sqrt(np.mean(values[:, o] ** 2)) if name == "radial_ft"
+                    else values[:, o].std(ddof=1))
+        assert math.isclose(summary["outputs"][name]["std"], from_si(expected, unit),
+                            rel_tol=1e-9), name
+
+
 def test_statistics_do_not_depend_on_workers_or_batches(tmp_path):
     """Same seed, 6 runs of 5 s, every source, diffusing phases: 1 and 2
     workers (batches of 2) give identical moments; batches of 3 give
