@@ -143,6 +143,38 @@ def test_compiled_kernel_matches_its_numpy_twin(tmp_path):
     assert np.all(np.abs(fast - twin) <= 1e-10 * scale)
 
 
+def test_single_rate_uses_none_of_the_covariance_numerics(tmp_path, monkeypatch):
+    """Every function of covins.covariance and covins.vibration (Van Loan,
+    Phi/Qd, the oscillatory and rectification integrals) replaced by one that
+    raises: the single-rate simulation still runs (the issue: share the model
+    definition, not the numerics)."""
+    import inspect
+    import sys
+
+    import covins.covariance.propagate  # noqa: F401  (load the packages to patch them)
+    import covins.vibration.oscillatory  # noqa: F401
+
+    study = load_study("vibration-15min", [rest_mission(tmp_path, 10.0), ALL_SOURCES,
+                                           'vibration.phases="fixed"'])
+    spec = McSpec("vibration-15min", (), 2, 1, 1.0, 1.0, 2, vibration="single-rate")
+    env = _series_environment(spec, study)
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("covariance numerics used by the Monte Carlo")
+
+    patched = 0
+    for name, module in list(sys.modules.items()):
+        if name.startswith(("covins.covariance", "covins.vibration")):
+            for attr, value in vars(module).items():
+                if inspect.isfunction(value) and value.__module__ == name:
+                    monkeypatch.setattr(module, attr, forbidden)
+                    patched += 1
+    assert patched > 20
+    out = simulate_single_rate(study.model, env, study.flight, np.array([0.0, 1.0]), 1.0,
+                               range(2), 1, phases="fixed")
+    assert np.all(np.isfinite(out)) and np.abs(out[:, -1]).max() > 0
+
+
 def covariance_check(tmp_path, sets, runs, seconds, other_sets=None):
     """Single-rate Monte Carlo of vibration-15min at rest for ``seconds`` and
     its cross-check at level 0.999; with ``other_sets`` also against the
