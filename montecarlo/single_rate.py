@@ -329,18 +329,8 @@ def simulate_single_rate(model: ErrorModel, env, flight, times, step: float, run
             k_row, k_col, k_fac, k_val, np.ascontiguousarray(p.x0[:, :nc + nd]),
             np.ascontiguousarray(p.x0[:, nc + nd:]), p.inject, np.ascontiguousarray(p.inc),
             p.amp_c, p.rot_half, p.record, out, p.every, p.wander_sigma, p.wander_seed)
-    return _to_layout(model, p, out)
-
-
-def _to_layout(model, p: _Prepared, moving: np.ndarray) -> np.ndarray:
-    """Kernel states (R, K, nc + nd) and the constants into the model's layout."""
-    R, K = moving.shape[:2]
-    full = np.zeros((R, K, model.layout.size))
-    names = p.slow.layout.names
-    where = np.array([model.layout.index(names[k]) for k in p.order], dtype=np.int64)
-    full[:, :, where[:p.nc + p.nd]] = moving
-    full[:, :, where[p.nc + p.nd:]] = p.x0[:, None, p.nc + p.nd:]
-    return full
+    constants = np.broadcast_to(p.x0[:, None, nc + nd:], out.shape[:2] + (m - nc - nd,))
+    return _full(model, p, np.concatenate([out, constants], axis=2))
 
 
 def reference_paths(model: ErrorModel, env, flight, times, step: float, runs, seed: int,
@@ -396,6 +386,7 @@ def reference_paths(model: ErrorModel, env, flight, times, step: float, runs, se
 
 
 def _full(model, p: _Prepared, states: np.ndarray) -> np.ndarray:
+    """Kernel-ordered states (R, K, m) into the model's layout (others zero)."""
     R, K = states.shape[:2]
     full = np.zeros((R, K, model.layout.size))
     names = p.slow.layout.names
