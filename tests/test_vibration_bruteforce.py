@@ -18,21 +18,18 @@ What it shows (measured, see docs/vibration.md):
   out, changes the sigmas by up to 4e-3 (velocities, positions: a rectified
   "sculling" velocity drift, v_n x the 51 Hz tilt oscillation, plus the
   vertical channel at rest); strict xfail until the method carries it;
-- inside a coordinated turn, the mid-step closed form (the tone coefficients
-  b_k held at their mid-step value; how propagate calls it today) is off by
-  3e-2: b_k rotates with C_s^n and the mismatch between steps adds up
-  coherently (steps are whole periods); strict xfail. The end-point form
-  (oscillatory_phi_b given the flight: the slowly varying particular
-  solution at the step ends) agrees to 2e-7 over 60 s with max_angle 0.01
-  rad; at the default 0.05 rad the propagator's own Magnus error in the
-  roll-in (no vibration involved) is 1.2e-4 in the altitude sigma. Until
-  propagate passes the flight, the tests bind it (monkeypatch).
+- inside a coordinated turn the tone coefficients b_k rotate with C_s^n:
+  held at their mid-step value they were off by 3e-2 (the mismatch between
+  steps adds up coherently, steps being whole periods); propagate now uses
+  the end-point form (the slowly varying particular solution at the step
+  ends), which agrees to 2e-7 over 60 s with max_angle 0.01 rad; at the
+  default 0.05 rad the propagator's own Magnus error in the roll-in (no
+  vibration involved) is 1.2e-4 in the altitude sigma.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import sys
 from pathlib import Path
 
@@ -42,7 +39,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from _bruteforce import bruteforce_covariance, phase_averaged_bruteforce  # noqa: E402
 
-import covins.vibration.oscillatory as oscillatory  # noqa: E402
 from covins.covariance.outputs import output_sigma
 from covins.covariance.propagate import propagate
 from covins.models import Alignment, load_model
@@ -87,17 +83,12 @@ def turn_case(full_model: bool):
     return study.outputs, dataclasses.replace(model, alignment=Alignment("none")), fly(mission)
 
 
-def compare(case, duration: float, core_vibration: bool, max_angle: float = 0.05,
-            monkeypatch=None):
-    """Worst relative differences; with ``monkeypatch``, the oscillatory terms
-    in their end-point form (the flight bound to oscillatory_phi_b)."""
+def compare(case, duration: float, core_vibration: bool, max_angle: float = 0.05):
+    """Worst relative differences of propagate against the brute force."""
     outputs, model, flight = case
     times = np.arange(1.0, duration + 0.5, 1.0)
     reference = bruteforce_covariance(model, flight, times, per_period=PER_PERIOD,
                                       core_vibration=core_vibration)
-    if monkeypatch is not None:
-        monkeypatch.setattr(oscillatory, "oscillatory_phi_b",
-                            functools.partial(oscillatory.oscillatory_phi_b, flight=flight))
     ours = propagate(model, flight, times, max_step=5.0, max_angle=max_angle, budget=False)
     return worst_relative(outputs, ours, reference)
 
@@ -126,31 +117,20 @@ def test_fixed_phases_at_rest_match_the_bruteforce_with_the_full_specific_force(
     assert max(rel.values()) < TOLERANCE, rel
 
 
-def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce_short(monkeypatch):
+def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce_short():
     """5 s into the C-130A's turn to 180 (roll-in), c130a-vibration sources,
     end-point form, max_angle 0.01 rad: within 1e-6 (measured 2.0e-7, altitude)."""
-    rel = compare(turn_case(False), 5.0, core_vibration=False, max_angle=0.01,
-                  monkeypatch=monkeypatch)
+    rel = compare(turn_case(False), 5.0, core_vibration=False, max_angle=0.01)
     assert max(rel.values()) < TOLERANCE, rel
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("full_model", [False, True], ids=["study-sources", "sign3"])
-def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce_60s(full_model, monkeypatch):
+def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce_60s(full_model):
     """60 s inside the turn (roll-in, 43 s at 0.5 g, roll-out), end-point form,
     max_angle 0.01 rad: within 1e-6 (measured 2.0e-7 with the study's sources,
     1.6e-7 with the whole sign3 model)."""
-    rel = compare(turn_case(full_model), 60.0, core_vibration=False, max_angle=0.01,
-                  monkeypatch=monkeypatch)
-    assert max(rel.values()) < TOLERANCE, rel
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="propagate holds the tone coefficients at mid-step "
-                   "(measured 3e-2 relative in the turn)")
-def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce_as_wired():
-    """60 s inside the turn with propagate as it calls the oscillatory terms today."""
-    rel = compare(turn_case(False), 60.0, core_vibration=False, max_angle=0.01)
+    rel = compare(turn_case(full_model), 60.0, core_vibration=False, max_angle=0.01)
     assert max(rel.values()) < TOLERANCE, rel
 
 

@@ -151,3 +151,68 @@ def test_compiled_response_recursion_equals_its_python_loop(at_rest):
     for a, b in zip(compiled, python):
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-300)
     np.testing.assert_allclose(J1, J2, rtol=1e-13)
+
+
+# -- inside a coordinated turn ---------------------------------------------------------
+
+def _turn_with_one_tone():
+    """The C-130A's turn to 180 (tests/test_vibration_bruteforce.py), its
+    c130a-vibration sources, one tone per axis, random phases."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_vibration_bruteforce import one_tone_environment, turn_case
+
+    outputs, model, flight = turn_case(False)
+    base = dataclasses.replace(model, blocks=tuple(b for b in model.blocks
+                                                   if b.name != "vibration"),
+                               vibration_dc=(0.0, 0.0, 0.0), vibration_tones=None,
+                               vibration_random=None)
+    return outputs, base, flight, dataclasses.replace(one_tone_environment(), phase=None)
+
+
+def test_uniform_phases_in_a_turn_equal_the_phase_average_of_fixed_phases():
+    """20 s into the turn (roll-in and 0.5 g), where the tone coefficients turn
+    with C_s^n: the expected covariance equals the 3 x 3 x 3 grid average of
+    fixed-phase runs (exact for one tone per axis) to 1e-10 on every core sigma.
+    The fixed-phase end-point form itself is checked against the 40.8 kHz
+    brute force in tests/test_vibration_bruteforce.py."""
+    _, base, flight, env = _turn_with_one_tone()
+    times = np.array([2.0, 8.0, 20.0])
+    grid = 0.1 + 2 * math.pi * np.arange(3) / 3
+    acc = 0.0
+    for ph in itertools.product(grid, repeat=3):
+        fixed = with_vibration(base, dataclasses.replace(env, phase=np.array(ph)[:, None]),
+                               "fixed")
+        acc = acc + propagate(fixed, flight, times, max_angle=0.01, budget=False).core_cov
+    reference = np.sqrt(np.diagonal(acc / 27, axis1=1, axis2=2))
+    P = propagate(with_vibration(base, env, "uniform"), flight, times, max_angle=0.01,
+                  budget=False).core_cov
+    exact = np.sqrt(np.diagonal(P, axis1=1, axis2=2))
+    assert np.max(np.abs(exact / reference - 1)) < 1e-10
+
+
+@pytest.mark.slow
+def test_uniform_phases_in_a_turn_match_the_phase_averaged_bruteforce():
+    """5 s into the turn: the expected covariance against the brute-force
+    Lyapunov ODE at 40.8 kHz averaged over the exact 27-point phase grid
+    (tests/_bruteforce.py): every study output within 1e-6 (measured 2.6e-7
+    at 2 s, the altitude, the reference's own step error); the rectified drift
+    alone is off by 0.6."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from _bruteforce import phase_averaged_bruteforce
+    from test_vibration_bruteforce import worst_relative
+
+    outputs, base, flight, env = _turn_with_one_tone()
+    times = np.arange(1.0, 5.5, 1.0)
+    reference = phase_averaged_bruteforce(base, flight, times, env, points=3, per_period=800)
+    ours = propagate(with_vibration(base, env, "uniform"), flight, times, max_angle=0.01,
+                     budget=False)
+    drift = propagate(with_vibration(base, env, "uniform", oscillatory=False), flight, times,
+                      max_angle=0.01, budget=False)
+    assert max(worst_relative(outputs, ours, reference).values()) < 1e-6
+    assert max(worst_relative(outputs, drift, reference).values()) > 0.1

@@ -9,22 +9,18 @@ step: the difference is its error, O(h^4) (measured 8.8e-6 in the altitude
 sigma at 10 s in the takeoff roll, 5.5e-7 with 5 s steps: the ratio 16 of
 h^4), so the tolerance there is 1e-5 and the h^4 scaling is checked too.
 
-With fixed phases on the flight the oscillatory closed form holds the tone
-coefficients at mid-step unless it is given the flight (end-point form,
-covins.vibration.oscillatory): the mid-step form differs between 1 s and 10 s
-by 8e-5 (azimuth, in the pull-up); the end-point form is tested with the
-propagator's call bound to the flight (until propagate passes it itself).
+With fixed phases on the flight the oscillatory terms take the end-point form
+(covins.vibration.oscillatory): held at mid-step, their tone coefficients
+made 1 s and 10 s differ by 8e-5 (azimuth, in the pull-up).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import numpy as np
 import pytest
 
-import covins.vibration.oscillatory as oscillatory
 from covins.covariance.outputs import output_sigma
 from covins.covariance.propagate import propagate
 from covins.profile import fly, load_mission
@@ -71,21 +67,10 @@ def test_one_and_ten_second_steps_agree_through_takeoff_climb_and_turn(phases):
     assert 16 / 1.2 < ten[worst] / five[worst] < 16 * 1.2, (ten[worst], five[worst])
 
 
-def test_fixed_phases_one_and_ten_second_steps_agree_on_the_departure(monkeypatch):
+def test_fixed_phases_one_and_ten_second_steps_agree_on_the_departure():
     """Fixed phases on the departure, oscillatory terms in the end-point form:
     within 1e-5 as for the other phase models (same Magnus error)."""
     study = load_study("c130a-vibration", ['vibration.phases="fixed"'])
     flight, times = departure(), np.arange(10.0, 301.0, 10.0)
-    monkeypatch.setattr(oscillatory, "oscillatory_phi_b",
-                        functools.partial(oscillatory.oscillatory_phi_b, flight=flight))
     rel = relative_differences(study, flight, times)
-    assert max(rel.values()) < 1e-5, rel
-
-
-@pytest.mark.xfail(strict=True, reason="propagate does not pass the flight to "
-                   "oscillatory_phi_b: mid-step tone coefficients (measured 7.9e-5)")
-def test_fixed_phases_one_and_ten_second_steps_agree_on_the_departure_as_wired():
-    """As above with propagate as it calls the oscillatory terms today."""
-    study = load_study("c130a-vibration", ['vibration.phases="fixed"'])
-    rel = relative_differences(study, departure(), np.arange(10.0, 301.0, 10.0))
     assert max(rel.values()) < 1e-5, rel

@@ -243,12 +243,10 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             mid = model.drive(flight.sample(t0 + 0.5 * h))
             omega_a = 0.5 * h[:, None, None] * (m1.core + m2.core)
             ops = replace(ops, phi_b=ops.phi_b + oscillatory_phi_b(model, mid, t0, h, omega_a,
-                                                                   ops.phi_a))
+                                                                   ops.phi_a, flight=flight))
         inc = None
         if terms is not None:
-            mid = model.drive(flight.sample(t0 + 0.5 * h))
-            omega_a = 0.5 * h[:, None, None] * (m1.core + m2.core)
-            inc = unit_forcing(model, terms, mid, t0, h, omega_a, ops.phi_a)
+            inc = unit_forcing(model, terms, flight, t0, h, ops.phi_a)
         return hi, ops, inc
 
     # discretisation (numpy, vectorised) of the next chunk runs in a worker thread

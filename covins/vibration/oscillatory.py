@@ -29,7 +29,7 @@ import dataclasses
 import numpy as np
 
 __all__ = ["harmonic_coefficients", "harmonic_step_integral", "summed_step_integral",
-           "oscillatory_phi_b"]
+           "slaved_response", "step_end_derivatives", "oscillatory_phi_b"]
 
 _LINEAR_IN_F = ("gyro_g", "accel_scale_factor", "accel_misalignment")
 
@@ -219,19 +219,31 @@ def _point_sums(model, blocks, vt, w0, drive, t, width: int) -> np.ndarray:
 _DELTA = 1e-3
 
 
-def _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a) -> np.ndarray:
-    """y(t1) - phi_a y(t0) per step (see :func:`slaved_response`), with y at each
-    step end from the step's own flight phase (one-sided at phase boundaries)."""
+def step_end_derivatives(model, flight, t0, h, evaluate):
+    """A quantity that follows the trajectory, with its first two time
+    derivatives, at both ends of every step, from the step's own flight phase
+    (one-sided at phase boundaries: the phase's formulas continued).
+
+    ``evaluate(drive, t)`` gives an array (len(t), ...) from the model's drive
+    at the times t; it must be linear in the drive-dependent coefficients (the
+    derivatives are central differences of it, step ``_DELTA``, Taylor-continued
+    back from inside the flight at its two ends).
+
+    Returns
+    -------
+    values : tuple of ndarray
+        (x, x', x'', A, A') at the unique (phase, time) points.
+    inverse : ndarray (2 N,)
+        Point of each step's start (first N) and end (last N).
+    """
     from covins.models.core import core_dynamics
 
-    n = t0.size
     starts = np.array([p.t0 for p in flight.phases])
     ph = np.clip(np.searchsorted(starts, t0 + 0.5 * h, side="right") - 1, 0, len(starts) - 1)
     keys = np.column_stack([np.concatenate([ph, ph]), np.concatenate([t0, t0 + h])])
     points, inverse = np.unique(keys, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
-    width = sum(model.layout[b.name].stop - model.layout[b.name].start for b in blocks)
-    y = None
+    out = None
     for p in np.unique(points[:, 0]).astype(int):
         sel = np.nonzero(points[:, 0] == p)[0]
         t = points[sel, 1]
@@ -239,21 +251,32 @@ def _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a) -> np.ndarray:
         # except within _DELTA of the flight's ends)
         c = np.clip(t, _DELTA, flight.duration - _DELTA)
         drives = [model.drive(flight.sample(x, phase=p)) for x in (c - _DELTA, c, c + _DELTA)]
-        # b enters linearly: differences of the harmonic sums are the sums of the
-        # differences (the weights e^{j nu t} / (j nu)^q at t itself)
-        S_lo, S_c, S_hi = (_point_sums(model, blocks, vt, w0, d, t, width) for d in drives)
+        # linear in the coefficients: differences of the sums are the sums of the differences
+        X_lo, X_c, X_hi = (evaluate(d, t) for d in drives)
         A_lo, A_c, A_hi = (core_dynamics(d, model.earth, model.baro) for d in drives)
-        dS, d2S = (S_hi - S_lo) / (2 * _DELTA), (S_hi - 2 * S_c + S_lo) / _DELTA**2
+        dX, d2X = (X_hi - X_lo) / (2 * _DELTA), (X_hi - 2 * X_c + X_lo) / _DELTA**2
         dA, d2A = (A_hi - A_lo) / (2 * _DELTA), (A_hi - 2 * A_c + A_lo) / _DELTA**2
-        s = t - c
+        s = (t - c).reshape((-1,) + (1,) * (X_c.ndim - 1))
         if np.any(s != 0):      # Taylor from c back to t
-            s3, s4 = s[:, None, None], s[:, None, None, None]
+            s3 = s.reshape(-1, 1, 1)
             A_c, dA = A_c + dA * s3 + d2A * s3**2 / 2, dA + d2A * s3
-            S_c, dS = S_c + dS * s4 + d2S * s4**2 / 2, dS + d2S * s4
-        part = _slaved_from_sums(A_c, dA, S_c, dS, d2S)
-        if y is None:
-            y = np.zeros((points.shape[0],) + part.shape[1:])
-        y[sel] = part
+            X_c, dX = X_c + dX * s + d2X * s**2 / 2, dX + d2X * s
+        part = (X_c, dX, d2X, A_c, dA)
+        if out is None:
+            out = tuple(np.zeros((points.shape[0],) + x.shape[1:]) for x in part)
+        for o, x in zip(out, part):
+            o[sel] = x
+    return out, inverse
+
+
+def _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a) -> np.ndarray:
+    """y(t1) - phi_a y(t0) per step (see :func:`slaved_response`), with y at each
+    step end from the step's own flight phase (:func:`step_end_derivatives`)."""
+    n = t0.size
+    width = sum(model.layout[b.name].stop - model.layout[b.name].start for b in blocks)
+    (S, dS, d2S, A, dA), inverse = step_end_derivatives(
+        model, flight, t0, h, lambda d, t: _point_sums(model, blocks, vt, w0, d, t, width))
+    y = _slaved_from_sums(A, dA, S, dS, d2S)
     return y[inverse[n:]] - phi_a @ y[inverse[:n]]
 
 

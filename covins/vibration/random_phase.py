@@ -199,36 +199,16 @@ def random_phase_terms(model) -> RandomPhaseTerms | None:
                             2 * np.pi * np.array(freqs), pair_w, affected, g2)
 
 
-def unit_forcing(model, terms: RandomPhaseTerms, drive, t0, h, omega_a, phi_a):
-    """What the recursion needs to form each step's increment of the unit responses.
-
-    Over a step from t0 of length h, for a unit response of frequency nu and
-    real forcing column b (held at the step's middle),
-
-        J_{n+1} = e^{A h} J_n + int_0^h e^{A (h - s)} b e^{j nu (t0 + s)} ds,
-
-    and the integral is (j nu I - A)^{-1} (e^{j nu h} I - e^{A h}) b e^{j nu t0}
-    (as in :func:`covins.vibration.oscillatory.harmonic_step_integral`), with the
-    inverse by its Neumann series sum_{n<4} A^n / (j nu)^{n+1} (|A| / nu ~ 1e-4):
-
-        e^{j nu (t0 + h)} sum_n c_n A^n b - e^{j nu t0} sum_n c_n A^n e^{A h} b,  c_n = (j nu)^{-n-1}.
-
-    The real products A^n b and A^n e^{A h} b are formed here once for all
-    frequencies sharing b; the compiled recursion combines them.
-
-    Returns
-    -------
-    BC : ndarray (N, 2, 4, n_c, w)
-        A^n b and A^n e^{A h} b for the w distinct forcing columns.
-    phase0, phase1 : ndarray (N, F) complex
-        e^{j nu t0} and e^{j nu (t0 + h)} for the F distinct frequencies.
-    """
+def forcing_columns(model, terms: RandomPhaseTerms, drive) -> np.ndarray:
+    """The real forcing columns b (N, n_c, w) of the unit responses: per unit
+    vibration along sensor axis a, for each live (a, j) (the columns linear in
+    f, and the static g x vibration part of the anisoelastic products), then
+    -C_s^n e_i on the tilt rows for the product monomials of gyro i."""
     layout, nc = model.layout, model.n_core
     n, m = len(drive), terms.affected.size
     where = {int(c): i for i, c in enumerate(terms.affected)}
     att, vel = slice(6, 9), slice(3, 6)
-    # b per unit vibration along sensor axis a: (N, 3 axes, n_c, m), real
-    b = np.zeros((n, 3, nc, m))
+    b = np.zeros((n, 3, nc, m))                   # (N, axis a, n_c, affected j)
     for block in model.blocks:
         name = block.type.name
         first = layout[block.name].start - nc
@@ -252,16 +232,61 @@ def unit_forcing(model, terms: RandomPhaseTerms, drive, t0, h, omega_a, phi_a):
                 pa, pb = PAIRS[i]
                 b[:, pb, att, c] += -drive.c_sn[:, :, i] * drive.f_s[:, pa, None]
                 b[:, pa, att, c] += -drive.c_sn[:, :, i] * drive.f_s[:, pb, None]
-    A = omega_a / h[:, None, None]
     bp = np.zeros((n, nc, 3))                   # gyro i's drift on the tilt rows: -C_s^n e_i
     bp[:, att, :] = -drive.c_sn
-    b = np.concatenate([b.transpose(0, 2, 1, 3).reshape(n, nc, 3 * m), bp], axis=2)
-    BC = np.empty((n, 2, 4, nc, b.shape[2]))
-    BC[:, 0, 0], BC[:, 1, 0] = b, phi_a @ b
-    for k in range(1, 4):
-        BC[:, :, k] = A[:, None] @ BC[:, :, k - 1]
+    return np.concatenate([b.transpose(0, 2, 1, 3).reshape(n, nc, 3 * m), bp], axis=2)
+
+
+def _slaved_terms(A, dA, b, db, d2b) -> np.ndarray:
+    """X_q (N, 4, n_c, w), q = 1..4: the slowly varying particular solution of
+    J' = A(t) J + b(t) e^{j nu t} is p e^{j nu t}, p = sum_q X_q / (j nu)^q
+    (:func:`covins.vibration.oscillatory.slaved_response`: L^{-1} b - L^{-2} b'
+    - L^{-2} A' L^{-1} b + L^{-3} b'', L = j nu I - A, to (j nu)^-4)."""
+    Ab, Adb, Ad2b = A @ b, A @ db, A @ d2b
+    AAb = A @ Ab
+    return np.stack([
+        b,
+        Ab - db,
+        AAb - 2 * Adb - dA @ b + d2b,
+        A @ AAb - 3 * (A @ Adb) - dA @ Ab - 2 * (A @ (dA @ b)) + 3 * Ad2b,
+    ], axis=1)
+
+
+def unit_forcing(model, terms: RandomPhaseTerms, flight, t0, h, phi_a):
+    """What the recursion needs to form each step's increment of the unit responses.
+
+    Over a step from t0 to t1 = t0 + h, a unit response of frequency nu and
+    forcing column b(t) advances exactly as
+
+        J(t1) = e^{A h} J(t0) + y(t1) - e^{A h} y(t0),   y = p(t) e^{j nu t},
+
+    y the slowly varying particular solution, p = sum_q X_q / (j nu)^q
+    (:func:`_slaved_terms`), with b, b', b'', A, A' at the step ends from the
+    step's own flight phase (:func:`covins.vibration.oscillatory.step_end_derivatives`):
+    exact also where C_s^n and fbar turn within the step. With A and b
+    constant it is the closed form (j nu I - A)^{-1} (e^{j nu h} I - e^{A h}) b e^{j nu t0}.
+    The real X_q serve every frequency sharing b; the compiled recursion
+    combines them with the weights (j nu)^-q.
+
+    Returns
+    -------
+    BC : ndarray (N, 2, 4, n_c, w)
+        X_q(t1) and e^{A h} X_q(t0).
+    phase0, phase1 : ndarray (N, F) complex
+        e^{j nu t0} and e^{j nu t1} for the F distinct frequencies.
+    """
+    from covins.vibration.oscillatory import step_end_derivatives
+
+    n = t0.size
+    (b, db, d2b, A, dA), inverse = step_end_derivatives(
+        model, flight, t0, h, lambda d, t: forcing_columns(model, terms, d))
+    X = _slaved_terms(A, dA, b, db, d2b)
+    BC = np.empty((n, 2) + X.shape[1:])
+    BC[:, 0] = X[inverse[n:]]
+    BC[:, 1] = phi_a[:, None] @ X[inverse[:n]]
     nus = terms.frequencies
     phase0 = np.exp(1j * nus[None, :] * t0[:, None])
+    # e^{j nu t1} as e^{j nu t0} e^{j nu h}: the relative phase stays accurate at large nu t0
     return BC, phase0, phase0 * np.exp(1j * nus[None, :] * h[:, None])
 
 
