@@ -36,6 +36,8 @@ __all__ = ["van_loan", "phi_functions", "GAUSS2", "StepOperators", "structured_s
 #: Two-point Gauss-Legendre nodes on [0, 1].
 GAUSS2 = (0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6)
 _TAYLOR_TOL = 1e-17
+#: Relative change within a step above which the sub-interval forms are used.
+_VARYING_TOL = 1e-7
 
 
 def van_loan(F: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -135,13 +137,21 @@ class StepOperators:
     noisy: np.ndarray
 
 
-def _taylor_terms(omega_a: np.ndarray) -> int:
-    """Number of Taylor terms so that ||Omega_a||^K / K! < 1e-17 in a balanced norm."""
+def _balancing(omega_a: np.ndarray) -> np.ndarray:
+    """Diagonal (Osborne) balancing scale of the magnitudes of a chunk's Omega_a, (n_c,).
+
+    In the units x_i / s_i the core states are comparable (their natural units
+    differ wildly: rad of latitude, m of altitude, rad of tilt).
+    """
     magnitude = np.abs(omega_a).max(axis=0)
     magnitude = magnitude + 1e-12 * magnitude.max() + 1e-300
-    # diagonal (Osborne) balancing of the magnitudes: the states' units differ wildly
     _, (s, _) = matrix_balance(magnitude, permute=False, separate=True)
-    balanced = omega_a * (1.0 / s)[:, None] * s[None, :]
+    return s
+
+
+def _taylor_terms(omega_a: np.ndarray, scale: np.ndarray) -> int:
+    """Number of Taylor terms so that ||Omega_a||^K / K! < 1e-17 in the balanced norm."""
+    balanced = omega_a * (1.0 / scale)[:, None] * scale[None, :]
     eta = np.abs(balanced).sum(axis=-1).max()
     k, term = 0, 1.0
     while term > _TAYLOR_TOL or k < 4:
@@ -189,19 +199,39 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     (the integral int_0^1 e^{Omega_a (1 - s)} omega_b e^{delta s} ds expanded).
     With the noise density q(s) linear through its Gauss-point values, a unit
     impulse into state j at the fraction 1 - s of the step reaches the end as
-    (c_j(s), e^{delta_j s}), c_j(s) = s sum_i (s Omega_a)^i omega_b[:, j] phi_{i+1}(s delta_j),
-    so that
+    (c_j(s), e^{E_j(s)}), E_j(s) the integral of the decay over the rest of the
+    step (exact for d linear through its Gauss-point values), so that
 
-        q_ss = h int_0^1 q(s) e^{2 delta s} ds,
-        q_cs = h int_0^1 q(s) c_j(s) e^{delta s} ds,
+        q_ss = h int_0^1 q(s) e^{2 E(s)} ds,
+        q_cs = h int_0^1 q(s) c_j(s) e^{E(s)} ds,
         q_cc = h int_0^1 q(s) c_j(s) c_j(s)' ds.
 
-    c_j(s) is a polynomial in s (times phi-functions of s delta, themselves
-    rapidly convergent series), so both integrals are computed by
-    Gauss-Legendre quadrature with terms + 2 nodes, exact for the truncated
-    series.
+    c_j(s) is the phi_b column of the block exponential of the rest of the
+    step: the impulse decays in state j and drives the core through b_j(t)
+    meanwhile. Where A, b_j and d_j do not vary within the step it is
+    c_j(s) = s sum_i (s Omega_a)^i omega_b[:, j] phi_{i+1}(s delta_j), a
+    polynomial in s (times phi-functions of s delta, themselves rapidly
+    convergent series), and both integrals are computed by Gauss-Legendre
+    quadrature with terms + 2 nodes, exact for the truncated series (with F
+    constant: Van Loan's Qd). Where they vary (turns, pitch manoeuvres,
+    roll-ins, changes of speed; ``_varying_steps``), c_j(s) is the phi_b
+    column of the fourth-order Magnus exponential of that sub-interval
+    instead, A, b_j and d_j linear through their Gauss-point values
+    (``_partial_responses``, the same code as for the white inputs below): the
+    whole-step generator would make the transition of the last fraction s
+    e^{s Omega_a} and its coupling s omega_b, only second-order accurate where
+    the gyro and accelerometer columns turn with the aircraft. Measured
+    against RK4 on the Lyapunov ODE (tests/test_noise_in_turns.py, sign3,
+    default 5 s / 0.05 rad steps): after 60 s of a C-130A turn and of a pitch
+    manoeuvre every noise source's contribution to a core variance within
+    4.5e-8 of itself where it carries at least 1e-3 of that variance's noise
+    part (5.0e-4 and 9.4e-6 with the whole-step form), within 3e-11 of that
+    part otherwise; 20 s into the windows up to 5.8e-7: the curvature within a
+    step of the rotating columns and of the ground speed in the Markov
+    densities and decays, which two samples of F per step cannot resolve
+    (fourth order: /16 per halving of max_angle).
     The Taylor sums stop when the balanced norm of Omega_a makes the next
-    term smaller than 1e-17.
+    term smaller than 1e-17 (two more terms in the sub-interval forms).
 
     A white input j (x' = F x + b_j(t) w_j, E[w_j(t) w_j(u)] = q_j delta(t - u))
     adds the noise integral int_t^{t+h} Phi(t + h, u) b_j q_j b_j' Phi(t + h, u)' du:
@@ -231,7 +261,8 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     omega_b = (hh[:, None, None] * (b1 + b2)
                + c[:, None, None] * (a2 @ b1 - a1 @ b2 + b2 * d1[:, None, :] - b1 * d2[:, None, :]))
     delta = hh[:, None] * (d1 + d2)
-    terms = _taylor_terms(omega_a)
+    scale = _balancing(omega_a)
+    terms = _taylor_terms(omega_a, scale)
 
     n, nc = omega_a.shape[:2]
     listed = np.asarray(noisy, dtype=int)          # every noise, in the order of q_cc
@@ -290,6 +321,14 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
         phi_s = phi_functions(nodes[None, None, :] * dn[:, moving, None], terms + 1)
         coef[:, moving] = powers_s * np.moveaxis(phi_s[..., 1:], -1, -2)
     c_s = np.transpose(w_noisy, (0, 3, 2, 1)) @ coef                # (N, k, nc, M)
+    # where A, b or d vary within the step: the sub-interval's own block exponential
+    varying = _varying_steps(h, scale, a1, a2, b1[..., noisy], b2[..., noisy], d1[:, noisy],
+                             d2[:, noisy])
+    if varying.size:
+        c_s[varying] = _partial_responses(
+            h[varying], a1[varying], a2[varying], b1[varying][..., noisy],
+            b2[varying][..., noisy], nodes, terms + 2,
+            decay=(d1[varying][:, noisy], d2[varying][:, noisy]))
     q_cs = np.zeros_like(phi_b)
     q_cs[:, :, noisy] = np.swapaxes((c_s * (wq * decay_s)[:, :, None, :]).sum(-1), 1, 2)
     if not white.size:
@@ -300,27 +339,53 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     qa, qb = q1[:, white], q2[:, white]
     wq_white = weights * (qa[..., None] + (qb - qa)[..., None] * frac) * h[:, None, None]
     q_cc[:, np.searchsorted(listed, white)] = _white_noise_integral(
-        powers, inv_fact, b1[:, :, white], b2[:, :, white], nodes, frac, wq_white, h, a1, a2)
+        powers, inv_fact, b1[:, :, white], b2[:, :, white], nodes, frac, wq_white, h, a1, a2,
+        _varying_steps(h, scale, a1, a2))
     phi_b[:, :, white] = 0.0           # a white input has no memory (q_ss, q_cs stay 0)
     return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, listed)
 
 
-def _white_noise_integral(powers, inv_fact, b1, b2, nodes, frac, wq, h, a1, a2) -> np.ndarray:
+def _varying_steps(h, scale, a1, a2, b1=None, b2=None, d1=None, d2=None) -> np.ndarray:
+    """Indices of the steps along which A (and the columns b, the decays d, if given) vary.
+
+    The whole-step forms of :func:`structured_step` take the transition over
+    the last fraction s of a step as e^{s Omega_a}; their error is of the
+    order of the change of the exponent between the Gauss points relative to
+    the exponent, h ||A2 - A1|| in the balanced norm (``scale``, see
+    :func:`_balancing`), ||b2 - b1|| / ||b1|| per column (rows balanced) and
+    h |d2 - d1|. Steps where any of these exceeds ``_VARYING_TOL`` (1e-7)
+    take the sub-interval forms (:func:`_partial_responses`): turns, pitch
+    manoeuvres, roll-ins and accelerations, where they are 1e-5 to 1e-1; at
+    rest and along straight flight at constant speed they are below 1e-7 (the
+    slow change of Earth rate and transport rate with latitude).
+    """
+    inv = 1.0 / scale
+    change = h * np.abs((a2 - a1) * inv[:, None] * scale[None, :]).max(axis=(1, 2))
+    if b1 is not None and b1.shape[-1]:
+        col = np.abs(b1 * inv[:, None]).max(axis=1)                       # (N, k)
+        dcol = np.abs((b2 - b1) * inv[:, None]).max(axis=1)
+        rel = np.divide(dcol, col, out=np.where(dcol > 0, np.inf, 0.0), where=col > 0)
+        change = np.maximum(change, rel.max(axis=1))
+        change = np.maximum(change, h * np.abs(d2 - d1).max(axis=1))
+    return np.nonzero(change > _VARYING_TOL)[0]
+
+
+def _white_noise_integral(powers, inv_fact, b1, b2, nodes, frac, wq, h, a1, a2,
+                          varying) -> np.ndarray:
     """q_cc of white inputs through the columns b (see :func:`structured_step`).
 
     powers (N, T+1, nc, nc): Omega_a^i; b1, b2 (N, nc, k) the columns at the
     Gauss points; nodes, frac (M,) the quadrature nodes (fraction of the step
     still to go) and their position between the Gauss points; wq (N, k, M) the
     weights times h q at the nodes; h, a1, a2 the steps and core blocks at the
-    Gauss points. Returns (N, k, nc, nc).
+    Gauss points; varying the steps whose A varies (:func:`_varying_steps`).
+    Returns (N, k, nc, nc).
 
     Where A varies within the step, the transition over the last fraction s
-    is not e^{s Omega_a} but, with A linear through its Gauss-point values,
-    the fourth-order Magnus exponential of that sub-interval,
-    e^{sigma A_m + sigma^3 / 12 [A', A_m]} (sigma = s h, A_m = A at its centre,
-    A' the slope): the white input reaches the velocity rows through f^n x phi
-    within the step, and the whole-step generator would make the noise
-    integral only second-order accurate in turns.
+    is not e^{s Omega_a} but the fourth-order Magnus exponential of that
+    sub-interval (:func:`_partial_responses`): the white input reaches the
+    velocity rows through f^n x phi within the step, and the whole-step
+    generator would make the noise integral only second-order accurate in turns.
     """
     terms = powers.shape[1] - 1
     # e^{s Omega_a} b(s) = sum_i s^i / i! (Omega_a^i b1 + frac(s) Omega_a^i (b2 - b1))
@@ -329,23 +394,72 @@ def _white_noise_integral(powers, inv_fact, b1, b2, nodes, frac, wq, h, a1, a2) 
     w = np.transpose(w, (0, 3, 2, 1)) @ taylor                           # (N, 2k, nc, M)
     k = b1.shape[-1]
     g = w[:, :k] + w[:, k:] * frac                                       # (N, k, nc, M)
-    moving = np.nonzero(np.any(a1 != a2, axis=(1, 2)))[0]
-    if moving.size:
-        g[moving] = _moving_responses(h[moving], a1[moving], a2[moving], b1[moving],
-                                      b2[moving], nodes, frac, terms + 2)
+    if varying.size:
+        g[varying] = _partial_responses(h[varying], a1[varying], a2[varying], b1[varying],
+                                        b2[varying], nodes, terms + 2)
     return (g * wq[:, :, None, :]) @ np.swapaxes(g, -1, -2)
 
 
-def _moving_responses(h, a1, a2, b1, b2, nodes, frac, terms) -> np.ndarray:
-    """Phi(t + h, t + h (1 - s)) b(s) at the nodes s, A linear in time; (N, k, nc, M)."""
+def _partial_responses(h, a1, a2, b1, b2, nodes, terms, decay=None) -> np.ndarray:
+    """Responses at a step's end to unit impulses the fractions ``nodes`` before it.
+
+    A, the columns b and the decays d are linear in time through their
+    Gauss-point values: a1, a2 (N, nc, nc); b1, b2 (N, nc, k); ``decay`` None
+    or (d1, d2), each (N, k). Over the last fraction s of the step (length
+    sigma = s h; X_m the value of X at the sub-interval's centre, X' its slope)
+    the fourth-order Magnus generator of M = [[A, b], [0, d]] is, block by
+    block (the two-point Gauss form is the same for M linear),
+
+        Omega   = sigma A_m + sigma^3 / 12 [A', A_m],
+        omega_b = sigma b_m + sigma^3 / 12 (A' b_m - A_m b' + b' d_m - b_m d'),
+        delta   = sigma d_m   (exact: the integral of d over the sub-interval).
+
+    For M linear the commutator [M', M_m] = [M', M_1] does not depend on the
+    sub-interval: with tau the time between the Gauss points it is
+    (A2 A1 - A1 A2) / tau and (A2 b1 - A1 b2 + b2 d1 - b1 d2) / tau, the
+    whole-step commutators of :func:`structured_step`.
+
+    ``decay`` None: white inputs, the impulse enters the core through b at the
+    fraction 1 - s and is carried by the transition, e^Omega b(1 - s) =
+    sum_i Omega^i b / i!. Otherwise: an impulse into a random-walk or Markov
+    state, which decays and drives the core through b for the rest of the
+    step: the phi_b column of exp([[Omega, omega_b], [0, delta]]),
+    sum_i Omega^i omega_b phi_{i+1}(delta). With A, b and d constant both are
+    the whole-step forms of :func:`structured_step` at sigma. Sums to Omega^terms.
+
+    Returns (N, k, nc, M).
+    """
     g1, g2 = GAUSS2
-    slope = (a2 - a1) / ((g2 - g1) * h)[:, None, None]                 # dA/dt
+    tau = ((g2 - g1) * h)[:, None, None]                                # between the points
     centre = ((1 - nodes / 2) - g1) / (g2 - g1)                         # (M,)
-    a_mid = a1[:, None] + (a2 - a1)[:, None] * centre[None, :, None, None]   # (N, M, nc, nc)
-    sigma = (nodes[None, :] * h[:, None])[..., None, None]
-    omega = sigma * a_mid + sigma**3 / 12 * (slope[:, None] @ a_mid - a_mid @ slope[:, None])
-    b = b1[:, None] + (b2 - b1)[:, None] * frac[None, :, None, None]     # (N, M, nc, k)
-    g = b.copy()
-    for i in range(terms, 0, -1):             # Horner: e^X b = b + X (b + X (b + ...) / 2) / 1
-        g = b + omega @ g / i
+    sigma = nodes[None, :] * h[:, None]                                 # (N, M)
+    sig = sigma[..., None, None]
+    omega = (sig * (a1[:, None] + (a2 - a1)[:, None] * centre[None, :, None, None])
+             + sig**3 / 12 * ((a2 @ a1 - a1 @ a2) / tau)[:, None])     # (N, M, nc, nc)
+    if decay is None:
+        frac = ((1 - nodes) - g1) / (g2 - g1)
+        u = b1[:, None] + (b2 - b1)[:, None] * frac[None, :, None, None]     # (N, M, nc, k)
+        coef = [1.0 / math.factorial(i) for i in range(terms + 1)]
+    else:
+        d1, d2 = decay
+        d_mid = d1[:, None] + (d2 - d1)[:, None] * centre[None, :, None]     # (N, M, k)
+        commutator = (a2 @ b1 - a1 @ b2 + b2 * d1[:, None] - b1 * d2[:, None]) / tau
+        u = (sig * (b1[:, None] + (b2 - b1)[:, None] * centre[None, :, None, None])
+             + sig**3 / 12 * commutator[:, None])
+        # phi_{i+1}(delta): 1 / (i + 1)! for the columns that do not decay (random walks)
+        coef = np.empty((terms + 1,) + d_mid.shape)                      # (T+1, N, M, k)
+        coef[:] = np.array([1.0 / math.factorial(i + 1)
+                            for i in range(terms + 1)])[:, None, None, None]
+        decaying = np.nonzero(np.any(d_mid != 0, axis=(0, 1)))[0]
+        if decaying.size:
+            phis = phi_functions(sigma[..., None] * d_mid[..., decaying], terms + 1)
+            coef[:, :, :, decaying] = np.moveaxis(phis[..., 1:], -1, 0)
+        coef = coef[:, :, :, None]                                       # (T+1, N, M, 1, k)
+    n, m, nc, k = u.shape
+    omega = omega.reshape(n * m, nc, nc)
+    w = u.reshape(n * m, nc, k)
+    g = u * coef[0]
+    for i in range(1, terms + 1):
+        w = omega @ w
+        g += w.reshape(u.shape) * coef[i]
     return np.moveaxis(g, (1, 3), (3, 1))
