@@ -153,6 +153,7 @@ def budget_errors(label: str):
     ref = ref_core[-1]
     share = ref / ref.sum(axis=0)
     own = np.abs(run.source_own_var[-1, noise] / ref_own[-1] - 1)
+    assert np.all(ref_total[-1] > 0)                # every state has an initial sigma or noise
     total = np.abs(run.state_var[-1] / ref_total[-1] - 1)
     noise_total = np.abs(got.sum(axis=0) / ref.sum(axis=0) - 1)
     return got, ref, share, own, total, noise_total
@@ -168,21 +169,24 @@ def test_noise_budget_where_f_varies_matches_the_lyapunov_ode(label):
     against that variance; the source's own-state variance, the noise-driven total
     and the total from P0 likewise.
 
-    Measured (window's end): entries >= 1e-3 3.4e-8 (turn) and 4.5e-8 (pitch);
-    others 1.2e-10 and 1.3e-10 of the state's noise variance; noise totals 1.1e-8 and
-    2e-8; totals 9e-9 and 3.3e-9. Earlier in the windows the error is larger, because
-    the within-step variation the two Gauss-point samples cannot resolve (the
-    curvature of B = C_b^n as it rotates, of the ground speed in the Markov densities
-    and decays) is still a large share of what has accumulated: at 20 s 2.8e-7
-    (turn, roll-in, accel_bias.y -> lat) and 4.6e-7 (pitch, gravity.deflection_e ->
-    lon), both of fourth order (/16 per halving of max_angle); so are the entries
-    below 1e-6 of their state (near-cancelling cross terms, up to 1.4e-5 of
-    themselves).
+    Measured (window's end), turn and pitch: entries >= 1e-3 3.4e-8 and 4.5e-8 of
+    themselves, the others 2.6e-11 and 1.7e-11 of the state's noise variance; own
+    states 1.4e-13 and 7.1e-11; noise totals 1.1e-8 and 2.2e-8; totals from P0 (all
+    50 states) 4.6e-9 and 1.2e-9. Earlier in the windows the error is larger,
+    because the within-step variation that the two Gauss-point samples cannot
+    resolve (the curvature of B = C_b^n as it rotates, of the ground speed in the
+    Markov densities and decays) is still a large share of what has accumulated:
+    at 20 s, entries >= 1e-3 2.8e-7 (turn, accel_bias.z -> lat, from the roll-in)
+    and 5.8e-7 (pitch, accel_bias.y -> lat), noise totals 8.3e-8 and 4.6e-7
+    (gravity.deflection_e -> lon); both fall by 16 per halving of max_angle
+    (fourth order). Entries below 1e-3 of their state (near-cancelling cross
+    terms) are further off against themselves: up to 1.3e-5 where above 1e-6.
 
     The whole-step form this replaced (the transition over the last fraction s of
     the step as e^{s Omega_a}, the coupling as the whole step's omega_b) fails:
-    entries >= 1e-3 off by 5.0e-4 (turn) and 9.4e-6 (pitch) at the window's end,
-    noise totals 2.1e-4 and 2.5e-5.
+    at the window's end entries >= 1e-3 are off by 5.0e-4 (turn) and 9.4e-6
+    (pitch), the others by 5.5e-7 and 1.1e-7 of the state's noise variance, the
+    noise totals by 2.1e-4 and 2.9e-6.
     """
     got, ref, share, own, total, noise_total = budget_errors(label)
     big = share >= SHARE
@@ -192,8 +196,4 @@ def test_noise_budget_where_f_varies_matches_the_lyapunov_ode(label):
     assert small[~big].max() <= TOL, small[~big].max()
     assert own.max() <= TOL, own.max()
     assert noise_total.max() <= TOL, noise_total.max()
-    nc = sign3_in_flight().n_core
-    assert np.nanmax(total[:nc]) <= TOL, total[:nc]
-    state = sign3_in_flight().layout.states
-    live = np.array([s.sigma0 > 0 or s.noise > 0 or s.kind == "markov" for s in state])
-    assert total[live].max() <= TOL, total[live].max()
+    assert total.max() <= TOL, total.max()

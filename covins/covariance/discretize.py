@@ -217,10 +217,11 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     roll-ins, changes of speed; ``_varying_steps``), c_j(s) is the phi_b
     column of the fourth-order Magnus exponential of that sub-interval
     instead, A, b_j and d_j linear through their Gauss-point values
-    (``_partial_responses``, the same code as for the white inputs below): the
-    whole-step generator would make the transition of the last fraction s
-    e^{s Omega_a} and its coupling s omega_b, only second-order accurate where
-    the gyro and accelerometer columns turn with the aircraft. Measured
+    (``_partial_responses``, the same code as for the white inputs below);
+    with the whole step's generator there (transition e^{s Omega_a} and
+    coupling s omega_b over the last fraction s) the noise integrals would be
+    only second-order accurate where the gyro and accelerometer columns turn
+    with the aircraft. Measured
     against RK4 on the Lyapunov ODE (tests/test_noise_in_turns.py, sign3,
     default 5 s / 0.05 rad steps): after 60 s of a C-130A turn and of a pitch
     manoeuvre every noise source's contribution to a core variance within
@@ -354,10 +355,13 @@ def _varying_steps(h, scale, a1, a2, b1=None, b2=None, d1=None, d2=None) -> np.n
     the exponent, h ||A2 - A1|| in the balanced norm (``scale``, see
     :func:`_balancing`), ||b2 - b1|| / ||b1|| per column (rows balanced) and
     h |d2 - d1|. Steps where any of these exceeds ``_VARYING_TOL`` (1e-7)
-    take the sub-interval forms (:func:`_partial_responses`): turns, pitch
-    manoeuvres, roll-ins and accelerations, where they are 1e-5 to 1e-1; at
-    rest and along straight flight at constant speed they are below 1e-7 (the
-    slow change of Earth rate and transport rate with latitude).
+    take the sub-interval forms (:func:`_partial_responses`). Along the
+    C-130A mission (sign3, default steps) the largest of them is 5e-3 to 0.5
+    in turns and pitch manoeuvres (the sensor columns turn), 1.4e-6 to 6e-5
+    where the speed changes in straight flight (the Markov decays follow it),
+    and at most 2.5e-8 in straight flight at constant speed (Earth rate and
+    transport rate change slowly with latitude) and 0 at rest: 1350 of the
+    29,249 steps take the sub-interval forms.
     """
     inv = 1.0 / scale
     change = h * np.abs((a2 - a1) * inv[:, None] * scale[None, :]).max(axis=(1, 2))
