@@ -197,3 +197,39 @@ def test_noise_budget_where_f_varies_matches_the_lyapunov_ode(label):
     assert own.max() <= TOL, own.max()
     assert noise_total.max() <= TOL, noise_total.max()
     assert total.max() <= TOL, total.max()
+
+
+def test_only_steps_in_manoeuvres_take_the_sub_interval_forms():
+    """Along the whole C-130A mission (default internal steps) the steps whose noise
+    integrals take the sub-interval exponentials (``_varying_steps``) are exactly
+    those flown with a nonzero heading, pitch or roll rate or speed change at the
+    step's middle (the mission's kinematics, covins.profile): 782 in turns, 18 in
+    pitch manoeuvres, 550 where the speed changes; the 27,899 steps at rest or in
+    straight flight at constant speed keep the whole-step forms (their F changes by
+    at most 2.5e-8 within a step, the criterion is 1e-7)."""
+    from covins.covariance import discretize
+    from covins.covariance.propagate import internal_grid
+
+    model, flight = load_model("sign3"), fly(load_mission("c130a"))
+    grid = internal_grid(flight, np.arange(0.0, flight.duration, 1.0), 5.0, 0.05)
+    noisy = noise_states(model)
+    varying, manoeuvre = [], []
+    for lo in range(0, grid.size - 1, 2048):
+        t0, h = grid[lo:lo + 2049][:-1], np.diff(grid[lo:lo + 2049])
+        m1, m2 = (model.evaluate(flight.sample(t0 + g * h)) for g in discretize.GAUSS2)
+        omega = 0.5 * h[:, None, None] * (m1.core + m2.core)
+        varying.append(lo + discretize._varying_steps(
+            h, discretize._balancing(omega), m1.core, m2.core, m1.coupling[..., noisy],
+            m2.coupling[..., noisy], m1.decay[:, noisy], m2.decay[:, noisy]))
+        mid = t0 + 0.5 * h
+        starts = np.array([p.t0 for p in flight.phases])
+        phase = np.searchsorted(starts, mid, side="right") - 1
+        moving = np.zeros(mid.size, dtype=bool)
+        for k in np.unique(phase):
+            kin = flight.phases[k].kinematics(mid[phase == k] - starts[k])
+            moving[phase == k] = ((kin.heading_rate != 0) | (kin.pitch_rate != 0)
+                                  | (kin.roll_rate != 0) | (kin.speed_rate != 0))
+        manoeuvre.append(lo + np.nonzero(moving)[0])
+    varying, manoeuvre = np.concatenate(varying), np.concatenate(manoeuvre)
+    assert varying.size == manoeuvre.size == 1350
+    np.testing.assert_array_equal(varying, manoeuvre)
