@@ -8,23 +8,17 @@ propagator's rectified constant plus per-step closed forms. RK4 at this step
 is converged to ~2e-7 on the smallest output (the east tilt at rest; its
 error falls as h^5: 5e-6 at 400 steps per period, 1.7e-7 at 800).
 
-What it shows (measured, see docs/vibration.md):
-
-- at rest (vibration-15min, fixed phases) with the vibration in the sensor
-  error columns (g and g^2 gyro terms, accelerometer scale factor and
-  misalignment), which is what the exact method carries, every output sigma
-  agrees to better than 1e-6;
-- the vibration in the core's f_n x tilt coupling, which the method leaves
-  out, changes the sigmas by up to 4e-3 (velocities, positions: a rectified
-  "sculling" velocity drift, v_n x the 51 Hz tilt oscillation, plus the
-  vertical channel at rest); strict xfail until the method carries it;
-- inside a coordinated turn the tone coefficients b_k rotate with C_s^n:
-  held at their mid-step value they were off by 3e-2 (the mismatch between
-  steps adds up coherently, steps being whole periods); propagate now uses
-  the end-point form (the slowly varying particular solution at the step
-  ends), which agrees to 2e-7 over 60 s with max_angle 0.01 rad; at the
-  default 0.05 rad the propagator's own Magnus error in the roll-in (no
-  vibration involved) is 1.2e-4 in the altitude sigma.
+What it shows (measured, see docs/vibration.md): with the vibration in
+every specific-force term, the core's f^n x tilt coupling included, every
+output sigma agrees to better than 1e-6, at rest and inside a coordinated
+turn. The method carries the sensor columns' oscillation in its end-point
+form (the slowly varying particular solution at the step ends; held at
+mid-step it was off by 3e-2 in the turn), and the f^n x tilt coupling as the
+sculling drift plus the second-order oscillations of
+covins.vibration.oscillatory (left out: 4e-3 at rest, 1e-2 in the turn). At
+the default max_angle of 0.05 rad the propagator's own Magnus error in the
+roll-in (no vibration involved) is 1.2e-4 in the altitude sigma, so the turn
+tests use 0.01 rad.
 """
 
 from __future__ import annotations
@@ -95,42 +89,35 @@ def compare(case, duration: float, core_vibration: bool, max_angle: float = 0.05
 
 def test_fixed_phases_at_rest_match_the_bruteforce_lyapunov_ode_short():
     """5 s of vibration-15min (fixed phases): every output sigma within 1e-6 of RK4
-    on the Lyapunov ODE at 40.8 kHz, vibration in the sensor error columns
-    (measured worst 1.7e-7, the east tilt, where RK4 itself is at 2e-7)."""
-    rel = compare(rest_case(), 5.0, core_vibration=False)
+    on the Lyapunov ODE at 40.8 kHz with the full specific force in every term,
+    the core's f^n x tilt included (measured worst 1.7e-7, the east tilt, where
+    RK4 itself is at 2e-7; without the sculling drift and the second-order
+    oscillations 4e-3, and the altitude, which at rest only vibration moves, 0.7)."""
+    rel = compare(rest_case(), 5.0, core_vibration=True)
     assert max(rel.values()) < TOLERANCE, rel
 
 
 @pytest.mark.slow
 def test_fixed_phases_at_rest_match_the_bruteforce_lyapunov_ode_60s():
-    """60 s of vibration-15min, as above (measured worst 1.7e-7, the east tilt)."""
-    rel = compare(rest_case(), 60.0, core_vibration=False)
-    assert max(rel.values()) < TOLERANCE, rel
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the method leaves out the vibration in the core's "
-                   "f_n x tilt coupling (measured up to 4e-3 in velocity and position)")
-def test_fixed_phases_at_rest_match_the_bruteforce_with_the_full_specific_force():
-    """60 s at rest with F from the full specific force, also in f_n x tilt."""
+    """60 s of vibration-15min, as above."""
     rel = compare(rest_case(), 60.0, core_vibration=True)
     assert max(rel.values()) < TOLERANCE, rel
 
 
 def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce_short():
-    """5 s into the C-130A's turn to 180 (roll-in), c130a-vibration sources,
-    end-point form, max_angle 0.01 rad: within 1e-6 (measured 2.0e-7, altitude)."""
-    rel = compare(turn_case(False), 5.0, core_vibration=False, max_angle=0.01)
+    """5 s into the C-130A's turn to 180 (roll-in), c130a-vibration sources, the
+    full specific force, max_angle 0.01 rad: within 1e-6 (measured 3.3e-7, the
+    altitude; 2.2e-5 without the slowly varying correction of the sculling drift)."""
+    rel = compare(turn_case(False), 5.0, core_vibration=True, max_angle=0.01)
     assert max(rel.values()) < TOLERANCE, rel
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("full_model", [False, True], ids=["study-sources", "sign3"])
 def test_fixed_phases_in_a_coordinated_turn_match_the_bruteforce_60s(full_model):
-    """60 s inside the turn (roll-in, 43 s at 0.5 g, roll-out), end-point form,
-    max_angle 0.01 rad: within 1e-6 (measured 2.0e-7 with the study's sources,
-    1.6e-7 with the whole sign3 model)."""
-    rel = compare(turn_case(full_model), 60.0, core_vibration=False, max_angle=0.01)
+    """60 s inside the turn (roll-in, 43 s at 0.5 g, roll-out), the full specific
+    force, max_angle 0.01 rad: within 1e-6."""
+    rel = compare(turn_case(full_model), 60.0, core_vibration=True, max_angle=0.01)
     assert max(rel.values()) < TOLERANCE, rel
 
 

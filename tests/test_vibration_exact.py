@@ -13,7 +13,10 @@ covariance is sum_i sigma_Di^2 x_i x_i'.
 
 covins carries the rectified part (k = 0) as a constant and the oscillatory
 terms (static g x vibration at k w0, vibration x vibration at (k +/- l) w0)
-by their exact integrals over each step (covins.vibration.oscillatory).
+by their exact integrals over each step (covins.vibration.oscillatory). The
+closed form leaves out the vibration in the core's f^n x tilt coupling, which
+makes F time-varying; the model is built without it here (``core=False``),
+and tests/test_vibration_bruteforce.py checks it against a brute force.
 """
 
 from __future__ import annotations
@@ -40,7 +43,10 @@ def setup(duration: float):
     env = dataclasses.replace(env, phase=rng.uniform(0, 2 * np.pi, env.amplitude.shape))
     model = load_model("sign3").only(["gyro_g2"])
     model = dataclasses.replace(model, alignment=Alignment("none"))
-    model = with_vibration(model, env, "fixed")
+    # the closed form is that of the sensor columns' forcing (F constant); the
+    # vibration in f^n x tilt is checked against the brute force instead
+    # (tests/test_vibration_bruteforce.py)
+    model = with_vibration(model, env, "fixed", core=False)
     flight = fly(Mission("rest", Start(math.radians(35), math.radians(-90), 0.0, 0.0, 0.0),
                          (Segment(duration, "straight"),)))
     return env, model, flight

@@ -8,7 +8,10 @@ rectified constant in e^{j (alpha_ak - alpha_bk)}), so P has monomials e^{j m.al
 with |m|_1 <= 4 and |m_i| <= 2. An equal-weight rank-1 lattice rule
 alpha_p = 2 pi p z / N is exact for every monomial with m.z != 0 mod N, so its
 average over N fixed-phase runs *is* the expectation over independent uniform
-phases, by a route that shares nothing with covins.vibration.random_phase.
+phases, by a route that shares nothing with covins.vibration.random_phase. The
+fixed-phase runs leave out the vibration in the core's f^n x tilt coupling
+(``core=False``), which random phases do not carry (docs/vibration.md
+measures that gap against the phase-averaged brute force).
 """
 
 from __future__ import annotations
@@ -57,7 +60,7 @@ def _sigmas(model, flight):
 def _phase_average(base, flight, env, phase_sets) -> np.ndarray:
     acc = 0.0
     for phases in phase_sets:
-        fixed = with_vibration(base, dataclasses.replace(env, phase=phases), "fixed")
+        fixed = with_vibration(base, dataclasses.replace(env, phase=phases), "fixed", core=False)
         acc = acc + propagate(fixed, flight, TIMES, budget=False).core_cov
     P = acc / len(phase_sets)
     return np.sqrt(np.diagonal(P, axis1=1, axis2=2))
@@ -184,7 +187,7 @@ def test_uniform_phases_in_a_turn_equal_the_phase_average_of_fixed_phases():
     acc = 0.0
     for ph in itertools.product(grid, repeat=3):
         fixed = with_vibration(base, dataclasses.replace(env, phase=np.array(ph)[:, None]),
-                               "fixed")
+                               "fixed", core=False)
         acc = acc + propagate(fixed, flight, times, max_angle=0.01, budget=False).core_cov
     reference = np.sqrt(np.diagonal(acc / 27, axis1=1, axis2=2))
     P = propagate(with_vibration(base, env, "uniform"), flight, times, max_angle=0.01,

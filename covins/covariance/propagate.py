@@ -232,18 +232,23 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     def discretise(lo: int):
         hi = min(steps, lo + chunk)
         t0, h = grid[lo:hi], np.diff(grid[lo:hi + 1])
-        m1 = model.evaluate(flight.sample(t0 + GAUSS2[0] * h))
-        m2 = model.evaluate(flight.sample(t0 + GAUSS2[1] * h))
+        d1 = model.drive(flight.sample(t0 + GAUSS2[0] * h))
+        d2 = model.drive(flight.sample(t0 + GAUSS2[1] * h))
+        m1, m2 = model.evaluate(d1), model.evaluate(d2)
+        if model.vibration_tones is not None and model.vibration_core:   # f^n x tilt sculling
+            from covins.vibration.oscillatory import sculling_coupling
+
+            m1, m2 = (replace(m, coupling=m.coupling + sculling_coupling(model, flight, t, d,
+                                                                         m.core))
+                      for m, d, t in ((m1, d1, t0 + GAUSS2[0] * h), (m2, d2, t0 + GAUSS2[1] * h)))
         ops = structured_step(h, m1.core, m2.core, m1.coupling, m2.coupling, m1.decay,
                               m2.decay, m1.noise[:, nc:], m2.noise[:, nc:], noise_states,
                               white=white_states)
         if model.vibration_tones is not None:   # fixed phases: the oscillatory terms
-            from covins.vibration.oscillatory import oscillatory_phi_b
+            from covins.vibration.oscillatory import fixed_phase_step
 
-            mid = model.drive(flight.sample(t0 + 0.5 * h))
-            omega_a = 0.5 * h[:, None, None] * (m1.core + m2.core)
-            ops = replace(ops, phi_b=ops.phi_b + oscillatory_phi_b(model, mid, t0, h, omega_a,
-                                                                   ops.phi_a, flight=flight))
+            phi_a, phi_b = fixed_phase_step(model, flight, t0, h, ops.phi_a, ops.phi_b)
+            ops = replace(ops, phi_a=phi_a, phi_b=phi_b)
         inc = None
         if terms is not None:
             inc = unit_forcing(model, terms, flight, t0, h, ops.phi_a)

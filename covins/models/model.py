@@ -123,6 +123,9 @@ class ErrorModel:
     vibration_tones : ToneEnvironment or None
         With fixed phases, the tones whose oscillatory terms the propagator
         integrates exactly over each step (covins.vibration.oscillatory).
+    vibration_core : bool
+        With fixed phases, also carry the vibration in the core's f^n x tilt
+        coupling (the sculling drift and its oscillations; covins.vibration.oscillatory).
     vibration_random : ToneEnvironment or None
         With random (uniform or diffusing) phases, the tones whose oscillatory
         terms the propagator adds in expectation (covins.vibration.random_phase).
@@ -146,6 +149,7 @@ class ErrorModel:
     vibration_dc: tuple[float, float, float] = (0.0, 0.0, 0.0)
     vibration_tones: object = field(default=None, compare=False)
     vibration_random: object = field(default=None, compare=False)
+    vibration_core: bool = field(default=True, compare=False)
 
     def __post_init__(self) -> None:
         if self.sensor_axes not in SENSOR_AXES:

@@ -29,7 +29,8 @@ import dataclasses
 import numpy as np
 
 __all__ = ["harmonic_coefficients", "harmonic_step_integral", "summed_step_integral",
-           "slaved_response", "step_end_derivatives", "oscillatory_phi_b"]
+           "slaved_response", "step_end_derivatives", "oscillatory_phi_b", "sculling_coupling",
+           "oscillating_parts", "fixed_phase_step"]
 
 _LINEAR_IN_F = ("gyro_g", "accel_scale_factor", "accel_misalignment")
 
@@ -238,11 +239,7 @@ def step_end_derivatives(model, flight, t0, h, evaluate):
     """
     from covins.models.core import core_dynamics
 
-    starts = np.array([p.t0 for p in flight.phases])
-    ph = np.clip(np.searchsorted(starts, t0 + 0.5 * h, side="right") - 1, 0, len(starts) - 1)
-    keys = np.column_stack([np.concatenate([ph, ph]), np.concatenate([t0, t0 + h])])
-    points, inverse = np.unique(keys, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    points, inverse = _step_end_points(flight, t0, h)
     out = None
     for p in np.unique(points[:, 0]).astype(int):
         sel = np.nonzero(points[:, 0] == p)[0]
@@ -269,15 +266,21 @@ def step_end_derivatives(model, flight, t0, h, evaluate):
     return out, inverse
 
 
-def _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a) -> np.ndarray:
-    """y(t1) - phi_a y(t0) per step (see :func:`slaved_response`), with y at each
+def _end_point_responses(model, blocks, vt, w0, flight, t0, h) -> tuple[np.ndarray, np.ndarray]:
+    """y(t0) and y(t1) per step (see :func:`slaved_response`), with y at each
     step end from the step's own flight phase (:func:`step_end_derivatives`)."""
     n = t0.size
     width = sum(model.layout[b.name].stop - model.layout[b.name].start for b in blocks)
     (S, dS, d2S, A, dA), inverse = step_end_derivatives(
         model, flight, t0, h, lambda d, t: _point_sums(model, blocks, vt, w0, d, t, width))
     y = _slaved_from_sums(A, dA, S, dS, d2S)
-    return y[inverse[n:]] - phi_a @ y[inverse[:n]]
+    return y[inverse[:n]], y[inverse[n:]]
+
+
+def _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a) -> np.ndarray:
+    """y(t1) - phi_a y(t0) per step (see :func:`slaved_response`)."""
+    y0, y1 = _end_point_responses(model, blocks, vt, w0, flight, t0, h)
+    return y1 - phi_a @ y0
 
 
 def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a, flight=None) -> np.ndarray:
@@ -352,3 +355,194 @@ def _grouped_sums(add, model, blocks, vt, w0, drive) -> bool:
             add((np.nonzero(live)[0] + 1) * w0, coeff, row0, cols)
         any_term = True
     return any_term
+
+
+# -- the vibration in the core's f^n x tilt coupling (fixed phases) -----------------------
+#
+# The core also sees the vibration through f^n x tilt: 2 Re sum_k A_k e^{j nu_k t}
+# with A_k = [f_k x] in the velocity-from-tilt block, f_k = C_s^n v~_k. With the
+# near-identity change of variables x_c = (I + Y) x_slow + Z s, where
+#   Y = 2 Re sum_k e^{j nu_k t} L_k^{-1} A_k            (the velocity oscillation of the tilt),
+#   Z = the slaved response to the sensor columns' forcing (slaved_response)
+#       + W (the tones nu_k +- nu_l of A_k times the tilt oscillation)
+#       + V (the slaved response to -Y B, B the slow coupling),
+# the slow system keeps the constant part of A_k times the tilt oscillation,
+# the sculling drift 2 Re sum_k conj(A_k) L_k^{-1} B_k s (sculling_coupling), and
+# what is left is of third order in the vibration or of relative order
+# (rate / nu)^2. Against a 40.8 kHz brute-force integration at rest every output
+# sigma agrees to 2e-7 (tests/test_vibration_bruteforce.py). L^{-1} throughout by
+# its Neumann series, three terms. A_k A_l = 0 (tilt to velocity twice), so the
+# core-core part of the averaged product vanishes.
+
+def _vibration_terms(model, drive):
+    """The sensor columns' coefficients on the velocity and tilt rows (3..8),
+    B_l (N, 2K + 1, 6, m) complex at every harmonic (m affected columns),
+    f_k = C_s^n v~_k (N, K + 1, 3) at the tones, the harmonics' frequencies
+    (2K + 1,) and the affected columns."""
+    vt, w0 = harmonic_coefficients(model.vibration_tones)
+    K = vt.shape[1] - 1
+    layout, nc = model.layout, model.n_core
+    blocks = [b for b in model.blocks if b.type.name in _LINEAR_IN_F + ("gyro_g2",)]
+    affected = np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
+                               for b in blocks]).astype(int)
+    B = np.zeros((len(drive), 2 * K + 1, 6, affected.size), dtype=complex)
+
+    def add(nu, coeff, row0, cols):
+        rows = slice(row0 - 3, row0 - 3 + coeff.shape[2])
+        for j, k in enumerate(np.rint(np.asarray(nu) / w0).astype(int)):
+            B[:, k, rows, cols] += coeff[:, j]            # basic slices: views, no copies
+
+    _grouped_sums(add, model, blocks, vt, w0, drive)
+    f = np.einsum("nij,jk->nki", drive.c_sn, vt)                     # (N, K + 1, 3)
+    return B, f, w0 * np.arange(2 * K + 1), affected
+
+
+def _skew(v):
+    out = np.zeros(v.shape[:-1] + (3, 3), dtype=v.dtype)
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+_ATT, _VEL = slice(6, 9), slice(3, 6)
+
+
+def _tilt_amplitudes(B, nu, A):
+    """X_l = L_l^{-1} B_l on the tilt rows (N, H, 3, m), two Neumann terms:
+    B_l / (j nu_l) + A B_l / (j nu_l)^2 (B on rows 3..8). The second matters
+    where the first cancels in the sculling (a tone against itself: the
+    constant part of conj(A_k) B_k / (j nu) is then zero); the third is a
+    further |A| / nu ~ 1e-7 smaller."""
+    n, H, _, m = B.shape
+    flat = np.moveaxis(B, 1, 2).reshape(n, 6, H * m)                     # rows 3..8
+    A_att = np.ascontiguousarray(A[:, _ATT, 3:9])
+    AB = (A_att @ flat.real + 1j * (A_att @ flat.imag)).reshape(n, 3, H, m)
+    jn = 1j * nu[1:, None, None]
+    X = np.zeros((n, H, 3, m), dtype=complex)
+    X[:, 1:] = B[:, 1:, 3:6] / jn + np.moveaxis(AB, 2, 1)[:, 1:] / jn**2
+    return X
+
+
+def sculling_coupling(model, flight, t, drive, A) -> np.ndarray:
+    """The sculling drift 2 Re sum_k conj(A_k) L_k^{-1} B_k as a constant coupling
+    (N, n_c, n_s) from the sensor coefficients to the velocity rows (see above),
+    at the times t (strictly inside flight phases) with their ``drive`` and core
+    block A. The tilt oscillation takes its slowly varying correction,
+    X_k = L^{-1} B_k - L^{-2} B_k' (B_k' by central differences, step _DELTA):
+    in a turn it is a relative rate / nu ~ 5e-4 of the drift, 2e-5 of the sigmas."""
+    B, f, nu, affected = _vibration_terms(model, drive)
+    K = f.shape[1] - 1
+    X = _tilt_amplitudes(B[:, :K + 1], nu[:K + 1], A)
+    lo, hi = (_vibration_terms(model, model.drive(flight.sample(t + d)))[0][:, :K + 1, 3:6]
+              for d in (-_DELTA, _DELTA))
+    X[:, 1:] -= (hi - lo)[:, 1:] / (2 * _DELTA) / (1j * nu[1:K + 1, None, None]) ** 2
+    out = np.zeros((len(drive), model.n_core, model.layout.size - model.n_core))
+    out[:, _VEL, affected] = 2 * np.einsum("nkij,nkjm->nim", np.conj(_skew(f)), X).real
+    return out
+
+
+def oscillating_parts(model, drive, t, A) -> tuple[np.ndarray, np.ndarray]:
+    """Y (N, n_c, n_c) and W + V (N, n_c, n_s) at the times t (see above).
+
+    With weights over the tones, F_q = sum_k e^{j nu_k t} f_k / (j nu_k)^q,
+
+        Y = 2 Re [A(F_1) + A_bar A(F_2) + A_bar^2 A(F_3)],
+        V = -2 Re [A(F_2) B + 2 A_bar A(F_3) B + 3 A_bar^2 A(F_4) B]     (L^{-2}),
+        W = 2 Re sum_q A_bar^{q-1} sum_{k, l} e^{j mu t} A_k X_l / (j mu)^q,  mu = nu_k +- nu_l,
+
+    A(F) the matrix with [F x] in the velocity-from-tilt block.
+    """
+    B, f, nu, affected = _vibration_terms(model, drive)
+    n, nc = len(drive), model.n_core
+    K = f.shape[1] - 1
+    tone = nu[:K + 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(tone > 0, 1.0 / (1j * np.where(tone > 0, tone, 1.0)), 0.0)
+    ph = np.exp(1j * tone[None, :] * t[:, None])                            # (N, K + 1)
+    Fq = [np.einsum("nk,nki->ni", ph * inv**q, f) for q in range(1, 5)]      # (N, 3) each
+
+    def pad(x):                   # velocity rows into the core
+        out = np.zeros((n, nc) + x.shape[2:], dtype=x.dtype)
+        out[:, _VEL] = x
+        return out
+
+    def amat(F):
+        out = np.zeros((n, nc, nc), dtype=complex)
+        out[:, _VEL, _ATT] = _skew(F)
+        return out
+
+    Y = 2 * (amat(Fq[0]) + A @ amat(Fq[1]) + A @ (A @ amat(Fq[2]))).real
+    Bbar = model.evaluate(drive).coupling
+    M = [pad(_skew(F) @ Bbar[:, _ATT]) for F in Fq[1:]]
+    V = -2 * (M[0] + 2 * (A @ M[1]) + 3 * (A @ (A @ M[2]))).real
+    # W: the pair tones; X_l on the tilt rows, with e^{+j nu_l} and (conj) e^{-j nu_l}
+    X = _tilt_amplitudes(B, nu, A)                                          # (N, H, 3, m)
+    S = [np.zeros((n, 3, affected.size), dtype=complex) for _ in range(3)]
+    for sign, Xs in ((1.0, X), (-1.0, np.conj(X))):
+        mu = tone[1:, None] + sign * nu[None, 1:]                          # (K, H - 1)
+        live = mu != 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            imu = np.where(live, 1.0 / (1j * np.where(live, mu, 1.0)), 0.0)
+        e = np.exp(1j * mu[None] * t[:, None, None]) * live                # (N, K, H - 1)
+        fk = _skew(f[:, 1:])                                                # (N, K, 3, 3)
+        Xf = Xs[:, 1:].reshape(n, Xs.shape[1] - 1, -1)                      # (N, H - 1, 3 m)
+        for q in range(3):
+            T = ((e * imu**(q + 1)) @ Xf).reshape(n, K, 3, -1)              # (N, K, 3, m)
+            S[q] += (fk @ T).sum(axis=1)
+    W = 2 * (pad(S[0]) + A @ pad(S[1]) + A @ (A @ pad(S[2]))).real
+    V[:, :, affected] += W
+    return Y, V
+
+
+def _step_end_points(flight, t0, h):
+    """The unique (flight phase, time) points of the step ends (each step in its own
+    phase) and, for each step's start (first N) and end (last N), its point."""
+    starts = np.array([p.t0 for p in flight.phases])
+    ph = np.clip(np.searchsorted(starts, t0 + 0.5 * h, side="right") - 1, 0, len(starts) - 1)
+    keys = np.column_stack([np.concatenate([ph, ph]), np.concatenate([t0, t0 + h])])
+    points, inverse = np.unique(keys, axis=0, return_inverse=True)
+    return points, inverse.reshape(-1)
+
+
+def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np.ndarray]:
+    """The step operators with every oscillatory term of fixed-phase vibration.
+
+    ``phi_a``, ``phi_b`` are those of the slow system (the rectified constant
+    and the sculling drift in its coupling, :func:`sculling_coupling`). With
+    x_c = (I + Y) x_slow + Z s (see above; Y, Z at the step ends from the step's
+    own flight phase) a step from t0 to t1 is
+
+        phi_a' = (I + Y1) phi_a (I - Y0),
+        phi_b' = (I + Y1) (phi_b - phi_a (I - Y0) Z0) + Z1.
+
+    Without the core coupling (Y = W = V = 0) this is the end-point form
+    phi_b + Z1 - phi_a Z0 of the sensor columns.
+    """
+    from covins.models.core import core_dynamics
+
+    vt, w0 = harmonic_coefficients(model.vibration_tones)
+    layout, nc = model.layout, model.n_core
+    n = t0.size
+    blocks = [b for b in model.blocks if b.type.name in _LINEAR_IN_F + ("gyro_g2",)]
+    affected = np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
+                               for b in blocks]).astype(int)
+    Z0, Z1 = np.zeros(phi_b.shape), np.zeros(phi_b.shape)
+    Z0[:, :, affected], Z1[:, :, affected] = _end_point_responses(model, blocks, vt, w0,
+                                                                 flight, t0, h)
+    if not model.vibration_core:
+        return phi_a, phi_b + Z1 - phi_a @ Z0
+    points, inverse = _step_end_points(flight, t0, h)
+    Y = np.zeros((points.shape[0], nc, nc))
+    WV = np.zeros((points.shape[0],) + phi_b.shape[1:])
+    for p in np.unique(points[:, 0]).astype(int):
+        sel = np.nonzero(points[:, 0] == p)[0]
+        drive = model.drive(flight.sample(points[sel, 1], phase=p))
+        Y[sel], WV[sel] = oscillating_parts(model, drive, points[sel, 1],
+                                            core_dynamics(drive, model.earth, model.baro))
+    Z0 += WV[inverse[:n]]
+    Z1 += WV[inverse[n:]]
+    eye = np.eye(nc)
+    right = phi_a @ (eye - Y[inverse[:n]])
+    left = eye + Y[inverse[n:]]
+    return left @ right, left @ (phi_b - right @ Z0) + Z1

@@ -110,7 +110,8 @@ def refuse_coherent_diffusion(env: ToneEnvironment, phases: str) -> None:
 
 
 def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "uniform",
-                   diffusion_rate: float | None = None, oscillatory: bool = True) -> ErrorModel:
+                   diffusion_rate: float | None = None, oscillatory: bool = True,
+                   core: bool = True) -> ErrorModel:
     """The model with the rectified vibration drift of ``env`` (see module docstring).
 
     Parameters
@@ -123,6 +124,9 @@ def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "unifo
         With random phases, also carry the oscillatory terms in expectation
         (:mod:`covins.vibration.random_phase`); False keeps the rectified
         drift alone (the seed's model).
+    core : bool
+        With fixed phases, also carry the vibration in the core's f^n x tilt
+        coupling (:func:`covins.vibration.oscillatory.fixed_phase_step`).
     """
     if env.axes != model.sensor_axes:
         raise InputError(f"the environment's axes ({env.axes}) differ from the model's sensor "
@@ -135,7 +139,7 @@ def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "unifo
         if env.phase is None:
             rectified_products(env)          # raises the clear error
         return dataclasses.replace(model, vibration_dc=tuple(rectified_products(env)),
-                                   vibration_tones=env)
+                                   vibration_tones=env, vibration_core=core)
     if phases not in ("uniform", "diffusing"):
         raise InputError(f"vibration phases must be fixed, uniform or diffusing (got {phases!r})",
                          key="phases")
