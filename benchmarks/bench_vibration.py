@@ -4,9 +4,9 @@ Prints the median time of `vibration-15min` (at rest, 15 min, 1 s output)
 and `c130a-vibration` (the whole flight, 1 s output) for each phase model,
 and, as the baseline, the seed's cost: 1.5 CPU s per mission second per run
 for its sinusoidal series on a CDC Cyber 74 (20 runs). For fixed phases it
-also times the oscillatory terms in their end-point form (the flight bound
-to covins.vibration.oscillatory.oscillatory_phi_b, exact inside maneuvers),
-relative to the mid-step form measured in the same run.
+also times the model without the vibration in the core's f^n x tilt coupling
+(``vibration_core=False``: the sensor columns' oscillation only), in the
+same run, to show what the sculling terms cost.
 
     python benchmarks/bench_vibration.py [--repeats 3] [--phases fixed]
 """
@@ -14,11 +14,10 @@ relative to the mid-step form measured in the same run.
 from __future__ import annotations
 
 import argparse
-import functools
+import dataclasses
 
 from _timing import median_time
 
-import covins.vibration.oscillatory as oscillatory
 from covins.study import load_study, run_study
 
 
@@ -28,7 +27,6 @@ def main() -> None:
     parser.add_argument("--phases", nargs="+", default=["fixed", "uniform", "diffusing"])
     args = parser.parse_args()
     run_study(load_study("vibration-15min"))                    # warm-up (numba)
-    mid_step = oscillatory.oscillatory_phi_b
     for name, seconds in (("vibration-15min", 900.0), ("c130a-vibration", 28950.5)):
         for phases in args.phases:
             study = load_study(name, [f'vibration.phases="{phases}"'])
@@ -37,13 +35,11 @@ def main() -> None:
             print(f"{name:16s} {phases:9s} {t:7.3f} s   (seed, 20 runs: {seed:9,.0f} CPU s;"
                   f" ratio {seed / t:,.0f}x)")
             if phases == "fixed":
-                oscillatory.oscillatory_phi_b = functools.partial(mid_step, flight=study.flight)
-                try:
-                    t_end = median_time(lambda: run_study(study), args.repeats)  # noqa: B023
-                finally:
-                    oscillatory.oscillatory_phi_b = mid_step
-                print(f"{name:16s} {'fixed, end-point form':9s} {t_end:7.3f} s   "
-                      f"({t_end / t:.2f} x the mid-step form)")
+                bare = dataclasses.replace(study, model=dataclasses.replace(
+                    study.model, vibration_core=False))
+                t_bare = median_time(lambda: run_study(bare), args.repeats)  # noqa: B023
+                print(f"{name:16s} {'fixed, no f^n x tilt':9s} {t_bare:7.3f} s   "
+                      f"(with it: {t / t_bare:.2f} x)")
 
 
 if __name__ == "__main__":
