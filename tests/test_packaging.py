@@ -66,6 +66,24 @@ def test_ci_runs_the_readme_test_command():
     assert setup[1] in ci
 
 
+def test_readme_main_command_builds_the_c130a_study_into_its_default_folder():
+    """The first set-up command installs and runs `covins study c130a`; the folder the
+    README names is the command's default, and the README's command regenerates the
+    rendered copy kept in docs/c130a-study/."""
+    from covins.cli import build_parser
+
+    readme = (REPO / "README.md").read_text()
+    commands = re.findall(r"```sh\n(.*?)\n```", readme, flags=re.S)
+    setup = [c for c in commands if c.startswith("python3 -m venv")]
+    assert setup[0] == ("python3 -m venv .venv && .venv/bin/pip install -q . && "
+                        ".venv/bin/covins study c130a")
+    default = build_parser().parse_args(["study", "c130a"]).out
+    assert f"`{default}/`" in readme
+    assert "covins study c130a --out docs/c130a-study" in commands
+    for name in ("report.md", "report.html", "summary.json"):
+        assert (REPO / "docs" / "c130a-study" / name).is_file(), name
+
+
 def test_quickstart_example_runs():
     result = subprocess.run([sys.executable, str(REPO / "examples" / "quickstart.py")],
                             capture_output=True, text=True, cwd=Path(sys.executable).parent)
