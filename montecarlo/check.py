@@ -63,9 +63,13 @@ def kurtosis_corrected(spec: McSpec) -> bool:
 
 
 def check_study(spec: McSpec, folder, executor: str = "local", resume: bool = False,
-                progress=None, connect_timeout: float = 10.0, level: float = 0.95
-                ) -> McResult:
-    """Run (or resume) a study's Monte Carlo in ``folder`` and compare it."""
+                progress=None, connect_timeout: float = 10.0, level: float = 0.95,
+                kurtosis: bool | None = None) -> McResult:
+    """Run (or resume) a study's Monte Carlo in ``folder`` and compare it.
+
+    ``kurtosis``: kurtosis-corrected sigma intervals (True), chi-square ones
+    (False), or as the spec implies (None: corrected for the vibration series
+    and single-rate runs with random phases, whose errors are non-Gaussian)."""
     from covins.covariance.outputs import output_sigma, resolve
     from covins.covariance.propagate import propagate
 
@@ -78,7 +82,7 @@ def check_study(spec: McSpec, folder, executor: str = "local", resume: bool = Fa
     cov = propagate(study.model, study.flight, times, max_step=study.max_step,
                     max_angle=study.max_angle, budget=False)
     cov_sigma = np.stack([output_sigma(cov, n) for n in names], axis=-1)
-    corrected = kurtosis_corrected(spec)
+    corrected = kurtosis_corrected(spec) if kurtosis is None else bool(kurtosis)
     check = cross_check(moments, names, kinds, cov_sigma, level=level,
                         kurtosis_corrected=corrected)
     return McResult(spec, study, times, names, kinds, units, batches, moments, cov, check,

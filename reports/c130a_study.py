@@ -266,7 +266,17 @@ def _monte_carlo(name: str, overrides: list[str], sizing: Sizing, folder: Path, 
     batch = max(1, -(-sizing.runs // (10 if series else 4)))
     spec = McSpec(name, tuple(overrides), sizing.runs, sizing.seed, step, output_step, batch,
                   "linear", "series" if series else "equivalent")
-    return check_study(spec, folder, sizing.executor, False, progress)
+    return check_study(spec, folder, sizing.executor, False, progress, level=MC_LEVEL,
+                       kurtosis=True)
+
+
+#: Confidence level of each output's Monte Carlo intervals. The tables test about
+#: ten correlated outputs twice (sigma and mean): at 99.9 % each, the table as a
+#: whole fails by chance about 2 % of the time (at 95 % each it would be ~60 %).
+#: The sigma intervals are kurtosis-corrected: the series errors with random
+#: phases and the flight's with a uniformly random alignment heading are
+#: mixtures of Gaussians, with heavier tails than the chi-square interval assumes.
+MC_LEVEL = 0.999
 
 
 # --- the numbers (summary.json) ------------------------------------------------------
@@ -522,7 +532,7 @@ def _vibration_section(study: C130aStudy, numbers: dict):
                      _PHASE_NOTE[p]])
     rows.append([f"sinusoidal-series Monte Carlo, {vib['monte_carlo']['runs']} runs", "covins",
                  mc["std"], mc["std"] / uniform,
-                 f"uniform phases, 1 kHz; 95 % interval {mc['std_ci'][0]:.4g} to "
+                 f"uniform phases, 1 kHz; {100 * MC_LEVEL:g} % interval {mc['std_ci'][0]:.4g} to "
                  f"{mc['std_ci'][1]:.4g} ft (kurtosis-corrected)"])
     for method, value in study.integrated.items():
         note = ("Fontana's geometry: one sinusoid, every axis in phase"
@@ -575,7 +585,8 @@ def _vibration_outputs_table(study: C130aStudy, numbers: dict):
                  ["output", "unit"] + [f"exact, {p}" for p in PHASE_MODELS]
                  + ["Monte Carlo (series)", "covariance inside MC interval"], rows,
                  note="The Monte Carlo runs uniform phases; its check is against the exact "
-                      "uniform-phase covariance, with kurtosis-corrected 95 % intervals.")
+                      f"uniform-phase covariance, with kurtosis-corrected {100 * MC_LEVEL:g} % "
+                      "intervals per output.")
 
 
 def _vibration_explanation(numbers: dict) -> str:
@@ -818,15 +829,16 @@ def _mc_section(study: C130aStudy, numbers: dict):
         f"RK4 at {study.sizing.flight_step:g} s, statistics every "
         f"{study.sizing.flight_output_step:g} s; `covins.montecarlo`) shares the model "
         "definition but none of the covariance numerics: the seed's SOFE ensembles, with "
-        f"more runs. With {len(mc['outputs'])} correlated outputs tested at 95 %, one or two "
-        "outside their interval happen by chance; `--runs N` narrows the intervals.")
+        f"more runs. Each of the {len(mc['outputs'])} correlated outputs is tested at "
+        f"{100 * MC_LEVEL:g} % (sigma and mean), so that the table as a whole fails by chance "
+        "about 2 % of the time; `--runs N` narrows the intervals.")
     if heavy:
-        intro += (" The chi-square interval assumes Gaussian errors; the sample kurtosis of "
-                  "the final errors (3 for a Gaussian) is "
+        intro += (" The sigma intervals are kurtosis-corrected: the sample kurtosis of the "
+                  "final errors (3 for a Gaussian) is "
                   + ", ".join(f"{v:.2g} for {n}" for n, v in heavy.items())
                   + ": the alignment heading is uniformly random, so some errors are a "
-                    "mixture of Gaussians with heavier tails, and for those the interval is "
-                    "too narrow.")
+                    "mixture of Gaussians with heavier tails than a chi-square interval "
+                    "allows.")
     return _section("Monte Carlo cross-check of the total",
                     [intro] + mc_sections(outcome.study, outcome.cov, outcome.batches,
                                           outcome.check, level=outcome.level,

@@ -43,7 +43,7 @@ from pathlib import Path
 
 __all__ = ["Table", "Figure", "Section", "new_figure", "format_cell", "write_report"]
 
-DPI = 110
+DPI = 90
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
