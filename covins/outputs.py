@@ -13,10 +13,11 @@ import contextlib
 import os
 import shutil
 import tempfile
+import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_directory"]
+__all__ = ["atomic_directory", "swap_directory"]
 
 
 @contextlib.contextmanager
@@ -49,3 +50,26 @@ def atomic_directory(destination: str | Path) -> Iterator[Path]:
                 os.replace(item, target)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+
+
+def swap_directory(new: str | Path, folder: str | Path) -> None:
+    """Put the finished folder ``new`` where ``folder`` is, as a whole.
+
+    An existing ``folder`` is first renamed aside to ``.<name>.old-<pid>-<id>``
+    (the pid lets a later run tell a crashed swap from one in progress), then
+    ``new`` is renamed into place and the old one removed; if the second
+    rename fails the old folder is put back. A reader sees the old folder or
+    the new one, never a mixture.
+    """
+    new, folder = Path(new), Path(folder)
+    if not folder.exists():
+        os.rename(new, folder)
+        return
+    old = folder.parent / f".{folder.name}.old-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    os.rename(folder, old)
+    try:
+        os.rename(new, folder)
+    except BaseException:
+        os.rename(old, folder)
+        raise
+    shutil.rmtree(old, ignore_errors=True)

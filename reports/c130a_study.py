@@ -36,13 +36,13 @@ import sys
 import tempfile
 import time
 import tomllib
-import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from covins.errors import InputError
+from covins.outputs import swap_directory
 
 __all__ = ["Sizing", "C130aStudy", "StudyProgress", "run_c130a_study", "study_sections",
            "study_summary", "write_c130a_study", "check_destination", "recover",
@@ -868,7 +868,7 @@ def write_c130a_study(study: C130aStudy, folder, progress: StudyProgress | None 
                                        "INS on a C-130A flight, with and without airframe "
                                        "vibration (covins)")
         (report / "summary.json").write_text(_json_text(numbers))
-        _swap(report, folder)
+        swap_directory(report, folder)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return folder
@@ -949,18 +949,3 @@ def _running(pid: int) -> bool:
     except PermissionError:
         return True
     return True
-
-
-def _swap(new: Path, folder: Path) -> None:
-    """Put ``new`` where ``folder`` is, as a whole (the old folder moved aside first)."""
-    if not folder.exists():
-        os.rename(new, folder)
-        return
-    old = folder.parent / f".{folder.name}.old-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    os.rename(folder, old)
-    try:
-        os.rename(new, folder)
-    except BaseException:
-        os.rename(old, folder)
-        raise
-    shutil.rmtree(old, ignore_errors=True)

@@ -37,9 +37,10 @@ import os
 import re
 import shutil
 import tempfile
-import uuid
 from dataclasses import dataclass
 from pathlib import Path
+
+from covins.outputs import swap_directory
 
 __all__ = ["Table", "Figure", "Section", "new_figure", "format_cell", "write_report"]
 
@@ -159,25 +160,10 @@ def write_report(title: str, sections, folder, *, subtitle: str = "") -> Path:
         pngs = _save_figures(sections, staging / "figures")
         (staging / "report.md").write_text(_markdown(title, subtitle, sections, pngs), "utf-8")
         (staging / "report.html").write_text(_html(title, subtitle, sections, pngs), "utf-8")
-        _replace(staging, folder)
+        swap_directory(staging, folder)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return folder
-
-
-def _replace(staging: Path, folder: Path) -> None:
-    """Put ``staging`` where ``folder`` is, as a whole."""
-    if not folder.exists():
-        os.rename(staging, folder)
-        return
-    old = folder.parent / f".{folder.name}.old-{uuid.uuid4().hex[:8]}"
-    os.rename(folder, old)
-    try:
-        os.rename(staging, folder)
-    except BaseException:
-        os.rename(old, folder)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
 
 
 def _walk(blocks):
