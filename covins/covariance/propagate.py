@@ -236,11 +236,11 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         d2 = model.drive(flight.sample(t0 + GAUSS2[1] * h))
         m1, m2 = model.evaluate(d1), model.evaluate(d2)
         if model.vibration_tones is not None and model.vibration_core:   # f^n x tilt sculling
-            from covins.vibration.oscillatory import sculling_coupling
+            from covins.vibration.oscillatory import sculling_couplings
 
-            m1, m2 = (replace(m, coupling=m.coupling + sculling_coupling(model, flight, t, d,
-                                                                         m.core))
-                      for m, d, t in ((m1, d1, t0 + GAUSS2[0] * h), (m2, d2, t0 + GAUSS2[1] * h)))
+            s1, s2 = sculling_couplings(model, (d1, d2), (m1.core, m2.core),
+                                        (GAUSS2[1] - GAUSS2[0]) * h)
+            m1, m2 = replace(m1, coupling=m1.coupling + s1), replace(m2, coupling=m2.coupling + s2)
         ops = structured_step(h, m1.core, m2.core, m1.coupling, m2.coupling, m1.decay,
                               m2.decay, m1.noise[:, nc:], m2.noise[:, nc:], noise_states,
                               white=white_states)

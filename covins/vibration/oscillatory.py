@@ -29,10 +29,19 @@ import dataclasses
 import numpy as np
 
 __all__ = ["harmonic_coefficients", "harmonic_step_integral", "summed_step_integral",
-           "slaved_response", "step_end_derivatives", "oscillatory_phi_b", "sculling_coupling",
+           "slaved_response", "step_end_derivatives", "oscillatory_phi_b", "sculling_couplings",
            "oscillating_parts", "fixed_phase_step"]
 
 _LINEAR_IN_F = ("gyro_g", "accel_scale_factor", "accel_misalignment")
+
+
+def _vibrated_blocks(model) -> list:
+    """The blocks whose columns see the specific force (g-sensitive and
+    anisoelastic gyro terms, accelerometer scale factor and misalignment),
+    leaving out those whose states never carry variance (sigma and noise zero:
+    their columns multiply an exact zero)."""
+    return [b for b in model.blocks if b.type.name in _LINEAR_IN_F + ("gyro_g2",)
+            and any(s.sigma0 > 0 or s.noise > 0 for s in b.states)]
 
 
 def harmonic_coefficients(env) -> tuple[np.ndarray, np.ndarray]:
@@ -304,9 +313,9 @@ def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a, flight=None) -> np.nd
     layout, nc = model.layout, model.n_core
     n, ns = t0.size, layout.size - nc
     # only the columns of blocks that see the specific force are affected
-    blocks = [b for b in model.blocks if b.type.name in _LINEAR_IN_F + ("gyro_g2",)]
+    blocks = _vibrated_blocks(model)
     affected = np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
-                               for b in blocks]).astype(int)
+                               for b in blocks] + [np.zeros(0, dtype=int)]).astype(int)
     extra = np.zeros((n, nc, ns))
     if flight is not None:
         extra[:, :, affected] = _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a)
@@ -367,7 +376,7 @@ def _grouped_sums(add, model, blocks, vt, w0, drive) -> bool:
 #       + W (the tones nu_k +- nu_l of A_k times the tilt oscillation)
 #       + V (the slaved response to -Y B, B the slow coupling),
 # the slow system keeps the constant part of A_k times the tilt oscillation,
-# the sculling drift 2 Re sum_k conj(A_k) L_k^{-1} B_k s (sculling_coupling), and
+# the sculling drift 2 Re sum_k conj(A_k) L_k^{-1} B_k s (sculling_couplings), and
 # what is left is of third order in the vibration or of relative order
 # (rate / nu)^2. Against a 40.8 kHz brute-force integration at rest every output
 # sigma agrees to 2e-7 (tests/test_vibration_bruteforce.py). L^{-1} throughout by
@@ -382,9 +391,9 @@ def _vibration_terms(model, drive):
     vt, w0 = harmonic_coefficients(model.vibration_tones)
     K = vt.shape[1] - 1
     layout, nc = model.layout, model.n_core
-    blocks = [b for b in model.blocks if b.type.name in _LINEAR_IN_F + ("gyro_g2",)]
+    blocks = _vibrated_blocks(model)
     affected = np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
-                               for b in blocks]).astype(int)
+                               for b in blocks] + [np.zeros(0, dtype=int)]).astype(int)
     B = np.zeros((len(drive), 2 * K + 1, 6, affected.size), dtype=complex)
 
     def add(nu, coeff, row0, cols):
@@ -424,22 +433,28 @@ def _tilt_amplitudes(B, nu, A):
     return X
 
 
-def sculling_coupling(model, flight, t, drive, A) -> np.ndarray:
+def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray]:
     """The sculling drift 2 Re sum_k conj(A_k) L_k^{-1} B_k as a constant coupling
     (N, n_c, n_s) from the sensor coefficients to the velocity rows (see above),
-    at the times t (strictly inside flight phases) with their ``drive`` and core
-    block A. The tilt oscillation takes its slowly varying correction,
-    X_k = L^{-1} B_k - L^{-2} B_k' (B_k' by central differences, step _DELTA):
-    in a turn it is a relative rate / nu ~ 5e-4 of the drift, 2e-5 of the sigmas."""
-    B, f, nu, affected = _vibration_terms(model, drive)
-    K = f.shape[1] - 1
-    X = _tilt_amplitudes(B[:, :K + 1], nu[:K + 1], A)
-    lo, hi = (_vibration_terms(model, model.drive(flight.sample(t + d)))[0][:, :K + 1, 3:6]
-              for d in (-_DELTA, _DELTA))
-    X[:, 1:] -= (hi - lo)[:, 1:] / (2 * _DELTA) / (1j * nu[1:K + 1, None, None]) ** 2
-    out = np.zeros((len(drive), model.n_core, model.layout.size - model.n_core))
-    out[:, _VEL, affected] = 2 * np.einsum("nkij,nkjm->nim", np.conj(_skew(f)), X).real
-    return out
+    at the two Gauss points of each step (their ``drives``, core blocks
+    ``cores``, ``dt`` = the time between them).
+
+    The tilt oscillation takes its slowly varying correction,
+    X_k = L^{-1} B_k - L^{-2} B_k', with B_k' the slope between the two points:
+    in a turn the correction is a relative rate / nu ~ 5e-4 of the drift, 2e-5
+    of the sigmas, and the slope's own error a few per cent of that."""
+    terms = [_vibration_terms(model, d) for d in drives]
+    f_k = terms[0][1].shape[1] - 1
+    nu, affected = terms[0][2][:f_k + 1], terms[0][3]
+    slope = (terms[1][0] - terms[0][0])[:, 1:f_k + 1, 3:6] / dt[:, None, None, None]
+    out = []
+    for (B, f, _, _), A in zip(terms, cores):
+        X = _tilt_amplitudes(B[:, :f_k + 1], nu, A)
+        X[:, 1:] -= slope / (1j * nu[1:, None, None]) ** 2
+        c = np.zeros((len(f), model.n_core, model.layout.size - model.n_core))
+        c[:, _VEL, affected] = 2 * np.einsum("nkij,nkjm->nim", np.conj(_skew(f)), X).real
+        out.append(c)
+    return out[0], out[1]
 
 
 def oscillating_parts(model, drive, t, A) -> tuple[np.ndarray, np.ndarray]:
@@ -509,7 +524,7 @@ def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np
     """The step operators with every oscillatory term of fixed-phase vibration.
 
     ``phi_a``, ``phi_b`` are those of the slow system (the rectified constant
-    and the sculling drift in its coupling, :func:`sculling_coupling`). With
+    and the sculling drift in its coupling, :func:`sculling_couplings`). With
     x_c = (I + Y) x_slow + Z s (see above; Y, Z at the step ends from the step's
     own flight phase) a step from t0 to t1 is
 
@@ -524,9 +539,9 @@ def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np
     vt, w0 = harmonic_coefficients(model.vibration_tones)
     layout, nc = model.layout, model.n_core
     n = t0.size
-    blocks = [b for b in model.blocks if b.type.name in _LINEAR_IN_F + ("gyro_g2",)]
+    blocks = _vibrated_blocks(model)
     affected = np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
-                               for b in blocks]).astype(int)
+                               for b in blocks] + [np.zeros(0, dtype=int)]).astype(int)
     Z0, Z1 = np.zeros(phi_b.shape), np.zeros(phi_b.shape)
     Z0[:, :, affected], Z1[:, :, affected] = _end_point_responses(model, blocks, vt, w0,
                                                                  flight, t0, h)
