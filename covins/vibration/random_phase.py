@@ -1,22 +1,22 @@
 """The oscillatory part of vibration with random phases: its exact expected covariance.
 
-With random tone phases the vibration terms at the harmonics k w0 (k >= 1)
-of the specific force multiply sensor coefficients s that are random
-constants (g-sensitive gyro drift, g^2 (anisoelastic) drift, accelerometer
-scale factor and misalignment). Written as in :mod:`covins.vibration.oscillatory`,
-the core error is
+With random tone phases the vibration terms at the tone frequencies (and
+their sums and differences) of the specific force multiply sensor
+coefficients s that are random constants (g-sensitive gyro drift, g^2
+(anisoelastic) drift, accelerometer scale factor and misalignment). Written
+as in :mod:`covins.vibration.oscillatory`, the core error is
 
     x_c = u + sum_c 2 Re(e^{j theta_c} J_c s),    J_c' = F_cc J_c + b_c(t) e^{j nu_c t},  J_c(0) = 0,
 
 where u carries everything else and c runs over the *phase monomials* of
-the forcing: e^{j alpha_ak} (axis a, harmonic k; the terms linear in the
+the forcing: e^{j alpha_ak} (axis a, tone k, at nu_k; the terms linear in the
 vibration: g-sensitive, scale-factor and misalignment columns, and the
 static g x vibration part fbar_a v_b of the anisoelastic product) and, for
 the anisoelastic product v_a v_b of gyro i, e^{j (alpha_al + alpha_bm)}
-(at (l + m) w0) and e^{j (alpha_al - alpha_bm)} (l > m) or
-e^{j (alpha_bm - alpha_al)} (m > l) (at |l - m| w0). Every b_c depends on the
-monomial only through a constant amplitude, so one unit response per
-(axis, harmonic) and per (gyro, harmonic) suffices.
+(at nu_l + nu_m) and e^{j (alpha_al - alpha_bm)} (l > m) or
+e^{j (alpha_bm - alpha_al)} (m > l) (at |nu_l - nu_m|). Every b_c depends on
+the monomial only through a constant amplitude, so one unit response per
+(axis, tone) and per (gyro, frequency) suffices.
 
 Taking the expectation over the phases, with s independent of them and the
 harmonics' phases independent and uniform:
@@ -46,12 +46,16 @@ harmonics' phases independent and uniform:
 
 This is exact when the affected sensor coefficients are random constants,
 as in the seed's model (a Markov coefficient is refused). The unit responses
-are propagated step by step with the closed-form integral of
-:func:`covins.vibration.oscillatory.harmonic_step_integral`, at the same steps
-as everything else. With diffusing phases the same expression is used: the
-phase wander over the response time 1 / nu of a tone changes it by a
-relative O(s2 / nu) (1e-4 for the seed's wander at 51 Hz) of a term that is
-itself ~1e-4 of the vibration error.
+are stepped at the same steps as everything else, in the end-point form of
+:func:`unit_forcing` (exact also where C_s^n turns within a step). With
+diffusing phases the same expression is used: the phase wander over the
+response time 1 / nu of a tone changes it by a relative O(s2 / nu) (1e-4 for
+the seed's wander at 51 Hz) of a term that is itself ~1e-4 of the vibration
+error. Not carried: the vibration in the core's f^n x tilt coupling (with
+fixed phases, :func:`covins.vibration.oscillatory.fixed_phase_step`); with
+independent random phases its sculling drift has zero mean and it adds only
+in variance, measured in docs/vibration.md (1.5e-5 of the position sigmas
+after 1 s, 3e-8 after 60 s, at rest).
 """
 
 from __future__ import annotations
