@@ -12,14 +12,18 @@ anisoelastic product f_a f_b of gyro i gets
 (k = 1..18 for nine harmonics; k = 0 is the rectified constant carried by
 :mod:`covins.vibration.rectification`). The core then receives, per unit
 value of the state, 2 Re sum_k b_k e^{j k w0 t} with b_k = -C_s^n P_ik e_i
-(gyros, tilt rows) or C_s^n (.) (accelerometers, velocity rows), b_k held at
-its value at the middle of the step. Over a step from t0 of length h with
-the core block A (Omega_a / h of the Magnus generator),
+(gyros, tilt rows) or C_s^n (.) (accelerometers, velocity rows). With b_k
+held over a step from t0 of length h and the core block A (Omega_a / h of
+the Magnus generator),
 
     int_0^h e^{A (h - s)} b_k e^{j nu (t0 + s)} ds = (j nu I - A)^{-1} (e^{j nu h} I - e^{A h}) b_k e^{j nu t0},
 
 and (j nu I - A)^{-1} = sum_n A^n / (j nu)^{n+1}, which converges fast since
-|A| / nu ~ 1e-4. The sum over k is added to phi_b.
+|A| / nu ~ 1e-4 (:func:`harmonic_step_integral`, :func:`summed_step_integral`).
+Where C_s^n and fbar turn within a step the propagator uses instead the
+end-point form y(t1) - Phi y(t0) of the slowly varying particular solution
+(:func:`slaved_response`), and it carries the vibration in the core's
+f^n x tilt coupling too (the section below; :func:`fixed_phase_step`).
 """
 
 from __future__ import annotations
