@@ -144,29 +144,3 @@ def test_phase_grid_average_is_exact_for_one_tone_per_axis():
                         for r in (three, four, one))
     assert np.max(np.abs(var3 - var4) / var4) < 1e-10
     assert np.max(np.abs(var1 - var4) / var4) > 1e-2
-
-
-def test_summed_step_integral_equals_the_sum_of_per_harmonic_integrals():
-    """The vectorised harmonic sum (summed_step_integral) against
-    2 Re sum_k harmonic_step_integral(nu_k, ...), the per-harmonic closed form,
-    on random steps far into a flight (nu t0 ~ 1e8 rad): 1e-12 relative."""
-    from scipy.linalg import expm
-
-    from covins.vibration.oscillatory import harmonic_step_integral, summed_step_integral
-
-    rng = np.random.default_rng(np.random.SeedSequence(11))
-    n, M, m, nc = 4, 5, 3, 9
-    t0 = rng.uniform(0, 3e4, n)
-    h = rng.uniform(0.5, 5.0, n)
-    A = rng.normal(scale=1e-3, size=(n, nc, nc))
-    A[:, 3:6, 6:9] += rng.normal(scale=9.8, size=(n, 3, 3))       # f_n x tilt
-    A[:, 2, 5] = 1.0
-    phi_a = expm(A * h[:, None, None])
-    nu = 2 * np.pi * 51.0 * np.array([1, 2, 5, 9, 17])
-    coeff = rng.normal(size=(n, M, 6, m)) + 1j * rng.normal(size=(n, M, 6, m))
-    ours = summed_step_integral(nu, t0, h, A, phi_a, coeff)
-    b = np.zeros((n, nc, M, m), dtype=complex)
-    b[:, 3:9] = np.moveaxis(coeff, 1, 2)
-    reference = sum(2 * harmonic_step_integral(nu[k], t0, h, A, phi_a, b[:, :, k]).real
-                    for k in range(M))
-    assert np.max(np.abs(ours - reference)) < 1e-12 * np.max(np.abs(reference))

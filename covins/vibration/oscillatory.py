@@ -19,11 +19,11 @@ the Magnus generator),
     int_0^h e^{A (h - s)} b_k e^{j nu (t0 + s)} ds = (j nu I - A)^{-1} (e^{j nu h} I - e^{A h}) b_k e^{j nu t0},
 
 and (j nu I - A)^{-1} = sum_n A^n / (j nu)^{n+1}, which converges fast since
-|A| / nu ~ 1e-4 (:func:`harmonic_step_integral`, :func:`summed_step_integral`).
-Where C_s^n and fbar turn within a step the propagator uses instead the
-end-point form y(t1) - Phi y(t0) of the slowly varying particular solution
-(:func:`slaved_response`), and it carries the vibration in the core's
-f^n x tilt coupling too (the section below; :func:`fixed_phase_step`).
+|A| / nu ~ 1e-4. Since C_s^n and fbar turn within a step in manoeuvres, the
+propagator uses the general form of the same result, y(t1) - Phi y(t0) with y
+the slowly varying particular solution (:func:`slaved_response`; with b_k and
+A constant it is the closed form above), and it carries the vibration in the
+core's f^n x tilt coupling too (the section below; :func:`fixed_phase_step`).
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ import dataclasses
 
 import numpy as np
 
-__all__ = ["harmonic_coefficients", "harmonic_step_integral", "summed_step_integral",
-           "slaved_response", "step_end_derivatives", "oscillatory_phi_b", "sculling_couplings",
+__all__ = ["harmonic_coefficients", "slaved_response", "step_end_derivatives",
+           "sculling_couplings",
            "oscillating_parts", "fixed_phase_step"]
 
 _LINEAR_IN_F = ("gyro_g", "accel_scale_factor", "accel_misalignment")
@@ -76,79 +76,6 @@ def _product_coefficients(vt: np.ndarray, fbar: np.ndarray, a: int, b: int) -> n
     out[:, :K + 1] += fbar[:, a, None] * vt[b][None, :] + vt[a][None, :] * fbar[:, b, None]
     out[:, 0] = 0.0
     return out
-
-
-def harmonic_step_integral(nu, t0, h, A, phi_a, b) -> np.ndarray:
-    """int_0^h e^{A (h - s)} b e^{j nu (t0 + s)} ds for each step, complex (N, nc, m).
-
-    Closed form (j nu I - A)^{-1} (e^{j nu h} I - e^{A h}) b e^{j nu t0}, with
-    e^{A h} = ``phi_a`` and the inverse by its Neumann series
-    sum_n A^n / (j nu)^{n+1}: |A| / nu ~ 1e-4 for vibration, so four terms
-    reach 1e-12 relative.
-    """
-    jn = 1j * nu
-    rhs = np.exp(jn * h)[:, None, None] * b - (phi_a @ b.real + 1j * (phi_a @ b.imag))
-    term = rhs / jn
-    acc = term.copy()
-    for _ in range(3):
-        term = (A @ term.real + 1j * (A @ term.imag)) / jn
-        acc += term
-    return acc * np.exp(jn * t0)[:, None, None]
-
-
-def summed_step_integral(nu, t0, h, A, phi_a, coeff, row0: int = 3) -> np.ndarray:
-    """2 Re sum_k harmonic_step_integral(nu_k, t0, h, A, phi_a, coeff[:, :, k]), real (N, nc, m).
-
-    The same closed form summed over the harmonics first: with the Neumann
-    series, and A, e^{A h} real,
-
-        2 Re sum_k I_k = sum_{n=0}^{3} A^n (u_n - e^{A h} w_n),
-        u_n = 2 Re sum_k e^{j nu_k (t0 + h)} b_k / (j nu_k)^{n+1},
-        w_n = 2 Re sum_k e^{j nu_k t0} b_k / (j nu_k)^{n+1},
-
-    so the matrix products act on real (N, nc, m) arrays once, not per harmonic.
-
-    Parameters
-    ----------
-    nu : ndarray (M,)
-        Angular frequencies, rad/s.
-    t0, h : ndarray (N,)
-    A, phi_a : ndarray (N, nc, nc)
-    coeff : ndarray (N, M, r, m) complex
-        b_k on the core rows row0..row0 + r - 1 (velocity and tilt, 3..8, by
-        default), where the vibration enters; the other rows of b_k are zero.
-    row0 : int
-    """
-    full = np.zeros((t0.size, 2, 4, A.shape[-1], coeff.shape[-1]))
-    _add_sums(full, nu, t0, h, coeff, row0, slice(None))
-    return _horner(full, A, phi_a)
-
-
-def _add_sums(full, nu, t0, h, coeff, row0: int, cols) -> None:
-    """full[:, 0 or 1, n, row0:row0 + r, cols] += u_n or w_n of summed_step_integral."""
-    nu = np.asarray(nu, dtype=float)
-    n, M, r, m = coeff.shape
-    jn = 1j * nu[None, :]
-    power = (1.0 / jn) ** np.arange(1, 5)[:, None]                 # (4, M)
-    start = np.exp(jn * t0[:, None])
-    # e^{j nu (t0 + h)} as e^{j nu t0} e^{j nu h}: their relative phase stays accurate
-    # when nu t0 is large (u_n - e^{A h} w_n cancels to O(A h))
-    phase = np.stack([start * np.exp(jn * h[:, None]), start], 1)     # (N, 2, M)
-    weights = (phase[:, :, None, :] * power[None, None]).reshape(n, 8, M)  # (N, [u0..u3, w0..w3], M)
-    flat = coeff.reshape(n, M, r * m)
-    # contiguous parts: matmul on strided views falls back to a slow loop
-    re, im = np.ascontiguousarray(flat.real), np.ascontiguousarray(flat.imag)
-    sums = 2 * (np.ascontiguousarray(weights.real) @ re - np.ascontiguousarray(weights.imag) @ im)
-    full[:, :, :, row0:row0 + r, cols] += sums.reshape(n, 2, 4, r, m)
-
-
-def _horner(full, A, phi_a) -> np.ndarray:
-    """sum_{n=0}^{3} A^n (u_n - phi_a w_n) from full = (u, w) (N, 2, 4, nc, m)."""
-    u, w = full[:, 0], full[:, 1]
-    acc = u[:, 3] - phi_a @ w[:, 3]
-    for k in (2, 1, 0):                 # Horner in A
-        acc = A @ acc + (u[:, k] - phi_a @ w[:, k])
-    return acc
 
 
 def _unit_probe(drive):
@@ -290,51 +217,8 @@ def _end_point_responses(model, blocks, vt, w0, flight, t0, h) -> tuple[np.ndarr
     return y[inverse[:n]], y[inverse[n:]]
 
 
-def _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a) -> np.ndarray:
-    """y(t1) - phi_a y(t0) per step (see :func:`slaved_response`)."""
-    y0, y1 = _end_point_responses(model, blocks, vt, w0, flight, t0, h)
-    return y1 - phi_a @ y0
-
-
-def oscillatory_phi_b(model, drive, t0, h, omega_a, phi_a, flight=None) -> np.ndarray:
-    """Additions to phi_b (N, n_c, n_s) from the oscillatory vibration terms.
-
-    The tone coefficients b_k (module docstring) are summed over the harmonics
-    block by block (:func:`summed_step_integral`; each block only on its three
-    rows and its live harmonics) and the matrix products applied once. The
-    columns linear in f depend on f alone, so they are the columns at the
-    three unit vectors (one probe) combined with v~_k.
-
-    With ``flight`` (the :class:`~covins.profile.Flight` of the steps) the
-    coefficients are not held at their mid-step value ``drive``: the response
-    is y(t1) - phi_a y(t0) from the slowly varying particular solution at the
-    step ends (:func:`slaved_response`), exact also where C_s^n and fbar turn
-    within the step (turns, pull-ups), where the mid-step value is off by
-    O(|b'| h / nu) per step, adding up over steps of whole periods.
-    """
-    env = model.vibration_tones
-    vt, w0 = harmonic_coefficients(env)
-    layout, nc = model.layout, model.n_core
-    n, ns = t0.size, layout.size - nc
-    # only the columns of blocks that see the specific force are affected
-    blocks = _vibrated_blocks(model)
-    affected = np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
-                               for b in blocks] + [np.zeros(0, dtype=int)]).astype(int)
-    extra = np.zeros((n, nc, ns))
-    if flight is not None:
-        extra[:, :, affected] = _end_point_phi_b(model, blocks, vt, w0, flight, t0, h, phi_a)
-        return extra
-    full = np.zeros((n, 2, 4, nc, affected.size))
-    def add(nu, coeff, row0, cols):
-        _add_sums(full, nu, t0, h, coeff, row0, cols)
-
-    if _grouped_sums(add, model, blocks, vt, w0, drive):
-        extra[:, :, affected] = _horner(full, omega_a / h[:, None, None], phi_a)
-    return extra
-
-
 def _grouped_sums(add, model, blocks, vt, w0, drive) -> bool:
-    """The harmonic sums of summed_step_integral block by block, each with only
+    """The tone coefficients b_k block by block, each with only
     its three rows (tilt for gyros, velocity for accelerometers) and its live
     harmonics (2K for the anisoelastic products, K for the linear columns),
     passed as add(nu, b_k (N, M, 3, nb), first row, columns); False when no

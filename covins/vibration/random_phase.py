@@ -73,7 +73,7 @@ except ImportError:  # pragma: no cover
 from covins.vibration.rectification import PAIRS
 
 __all__ = ["RandomPhaseTerms", "random_phase_terms", "unit_forcing", "advance_responses",
-           "weight_matrices", "added_covariance"]
+           "weight_matrices"]
 
 _LINEAR_IN_F = ("gyro_g", "accel_scale_factor", "accel_misalignment")
 
@@ -425,23 +425,3 @@ def weight_matrices(terms: RandomPhaseTerms, p_affected: np.ndarray):
     H = H.tocsr()
     G = sparse.bmat([[H.real, H.imag], [-H.imag, H.real]], format="csr")
     return G, S
-
-
-def added_covariance(X: np.ndarray, G, S: np.ndarray):
-    """The oscillatory terms' expected covariance from unit responses X (R, n_c, 2 M).
-
-    Returns
-    -------
-    dP : ndarray (R, n_c, n_c)
-        X G X^T.
-    per_state : ndarray (R, m, n_c)
-        Each affected state's contribution to the core variances.
-    per_state_latlon : ndarray (R, m)
-        ... to cov(lat, lon) (core rows 1, 0).
-    """
-    R, nc, M2 = X.shape
-    Y = (G @ X.reshape(R * nc, M2).T).T.reshape(R, nc, M2)       # X G (G symmetric)
-    dP = Y @ X.transpose(0, 2, 1)
-    per = ((Y * X) @ S).transpose(0, 2, 1)
-    latlon = (Y[:, 1] * X[:, 0]) @ S
-    return dP, per, latlon
