@@ -31,6 +31,25 @@ from covins.montecarlo.statistics import Moments
 LEVEL = 0.999
 
 
+def write_rest_mission(folder, seconds: float):
+    """A mission file at rest at 35 N (as the built-in rest-35n-15min) for ``seconds``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"rest{seconds:g}.toml"
+    path.write_text(textwrap.dedent(f"""
+        [mission]
+        name = "rest {seconds:g} s"
+        [start]
+        latitude = "35 deg"
+        longitude = "-90 deg"
+        heading = "0 deg"
+        speed = "0 kt"
+        [[segment]]
+        duration = "{seconds:g} s"
+        maneuver = "straight"
+    """))
+    return path
+
+
 def write_short(folder):
     from covins.profile import load_mission
 

@@ -21,7 +21,7 @@ from covins.errors import InputError
 from covins.montecarlo.runner import McSpec, checkpoint_files, run_batches
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_montecarlo import write_short  # noqa: E402
+from test_montecarlo import write_rest_mission, write_short  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -187,23 +187,6 @@ def test_checkpoints_are_not_overwritten_without_resume(departure, interrupted, 
     assert contents(interrupted) == before
 
 
-def short_rest(folder: Path, seconds: float = 10.0) -> str:
-    mission = folder / "rest.toml"
-    mission.write_text(textwrap.dedent(f"""
-        [mission]
-        name = "rest {seconds:g} s"
-        [start]
-        latitude = "35 deg"
-        longitude = "-90 deg"
-        heading = "0 deg"
-        speed = "0 kt"
-        [[segment]]
-        duration = "{seconds:g} s"
-        maneuver = "straight"
-    """))
-    return str(mission)
-
-
 def tone_file(folder: Path, frequency: str) -> str:
     path = folder / "tone.toml"
     path.write_text(textwrap.dedent(f"""
@@ -233,7 +216,7 @@ def test_vibration_the_simulation_cannot_resolve_is_a_clear_error(tmp_path, caps
     """Each refused before any batch runs, in a folder holding batch 0 of an
     interrupted series run (4 runs of 10 s at rest), which must survive."""
     study = "vibration-15min"
-    sets = [f'study.mission="{short_rest(tmp_path)}"']
+    sets = [f'study.mission="{write_rest_mission(tmp_path, 10.0)}"']
     folder = tmp_path / "o"
     run_batches(McSpec(study, tuple(sets), 4, 5, 1.0, 10.0, 2, vibration="series"), folder,
                 "local:1")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import textwrap
 from pathlib import Path
 
@@ -32,6 +33,9 @@ from covins.montecarlo.single_rate import (force_expansion, reference_paths,
                                            simulate_single_rate, vibration_free)
 from covins.study import load_study
 
+sys.path.insert(0, str(Path(__file__).parent))
+from test_montecarlo import write_rest_mission  # noqa: E402
+
 #: every source group of the SIGN-III model but the vibration (which follows the g^2 sigmas)
 ALL_SOURCES = ('sources.only=["initial position", "initial velocity", "gyro drift", '
                '"gyro g-sensitivity", "gyro g^2-sensitivity", "gyro scale factor", '
@@ -40,21 +44,9 @@ ALL_SOURCES = ('sources.only=["initial position", "initial velocity", "gyro drif
 
 
 def rest_mission(folder: Path, seconds: float) -> str:
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"rest{seconds:g}.toml"
-    path.write_text(textwrap.dedent(f"""
-        [mission]
-        name = "rest {seconds:g} s"
-        [start]
-        latitude = "35 deg"
-        longitude = "-90 deg"
-        heading = "0 deg"
-        speed = "0 kt"
-        [[segment]]
-        duration = "{seconds:g} s"
-        maneuver = "straight"
-    """))
-    return f'study.mission="{path}"'
+    """The study override for a rest mission of ``seconds``."""
+    return f'study.mission="{write_rest_mission(folder, seconds)}"'
+
 
 
 def turn_mission(folder: Path, seconds: float = 60.0) -> str:

@@ -25,6 +25,7 @@ from covins.study import load_study
 from covins.vibration import load_environment
 
 sys.path.insert(0, str(Path(__file__).parent))
+from test_montecarlo import write_rest_mission  # noqa: E402
 from test_vibration_exact import exact_core_variance, setup  # noqa: E402
 
 
@@ -125,23 +126,6 @@ def test_diffusing_phase_monte_carlo_agrees_with_the_covariance():
 
 # --- fixed phases and cross-axis coherence in `covins mc --vibration series` ---------------
 
-def rest_mission(folder, seconds: float) -> str:
-    path = folder / "rest.toml"
-    path.write_text(f"""
-[mission]
-name = "rest {seconds:g} s"
-[start]
-latitude = "35 deg"
-longitude = "-90 deg"
-heading = "0 deg"
-speed = "0 kt"
-[[segment]]
-duration = "{seconds:g} s"
-maneuver = "straight"
-""")
-    return str(path)
-
-
 def coherent_environment(folder) -> str:
     """The C-130A tones with coherent axes: (y, z) 0.9 at 20 deg, (x, z) 0.7 at
     30 deg, (x, y) 0.7 at 10 deg (= 30 - 20, as three coherent axes need; the
@@ -192,7 +176,7 @@ def test_fixed_phase_series_agrees_with_the_covariance(tmp_path):
     constant plus every oscillatory term integrated exactly) lies inside every
     interval and the means are consistent with zero. The uniform-phase
     covariance (sigmas 1.1 to 8 times larger here) is rejected by the same runs."""
-    mission = f'study.mission="{rest_mission(tmp_path, 60.0)}"'
+    mission = f'study.mission="{write_rest_mission(tmp_path, 60.0)}"'
     result, uniform = series_check(tmp_path, [mission, 'vibration.phases="fixed"'], 200,
                                    [mission, 'vibration.phases="uniform"'])
     assert not result.kurtosis_corrected
@@ -273,7 +257,7 @@ def test_coherent_series_agrees_with_the_covariance(tmp_path):
     (the mean rectified drift a multiple of D, the fluctuation its own state),
     kurtosis-corrected intervals, 200 runs of 60 s. The independent-axes
     covariance is rejected by the same runs (coherence doubles the sigmas here)."""
-    mission = f'study.mission="{rest_mission(tmp_path, 60.0)}"'
+    mission = f'study.mission="{write_rest_mission(tmp_path, 60.0)}"'
     coherent = f'vibration.model="{coherent_environment(tmp_path)}"'
     result, independent = series_check(tmp_path, [mission, coherent], 200, [mission])
     assert result.kurtosis_corrected
