@@ -755,3 +755,30 @@ def test_core_covariance_stays_symmetric_positive_semidefinite(short_run):
     corr = np.linalg.eigvalsh(P / (s[:, :, None] * s[:, None, :]))
     assert corr.min() >= -1e-12
     assert np.all(short_run.state_var >= 0)
+
+
+def test_blocks_that_carry_no_variance_are_left_out_without_changing_anything(monkeypatch):
+    """sign3 with the g^2 sensitivities its only source (vibration-15min's
+    model, fixed phases, at rest, 60 s): propagating the three live states
+    gives the same covariance as propagating all 50 (the dead states are
+    driven by nothing, so they stay exactly zero): every core element to
+    1e-12, the dead states' variances exactly zero, and each budget source
+    indexed at its own state in the full layout."""
+    import covins.covariance.propagate as pp
+    from covins.study import load_study
+
+    study = load_study("vibration-15min", ['vibration.phases="fixed"'])
+    times = np.arange(5.0, 61.0, 5.0)
+    reduced = propagate(study.model, study.flight, times)
+    monkeypatch.setattr(pp, "_live_blocks", lambda model: model)
+    full = propagate(study.model, study.flight, times)
+    assert reduced.model is study.model
+    scale = np.abs(full.core_cov).max(axis=(1, 2))[:, None, None]
+    assert np.max(np.abs(reduced.core_cov - full.core_cov) / scale) < 1e-12
+    np.testing.assert_allclose(reduced.state_var, full.state_var, rtol=1e-12, atol=0.0)
+    assert [s.index for s in reduced.sources] == [s.index for s in full.sources]
+    np.testing.assert_allclose(reduced.source_core_var, full.source_core_var, rtol=1e-10,
+                               atol=1e-30)
+    dead = [k for k, s in enumerate(study.model.layout.states) if s.sigma0 == 0 and s.noise == 0
+            and not s.name.startswith("core.")]
+    assert len(dead) > 30 and np.all(reduced.state_var[:, dead] == 0.0)

@@ -32,6 +32,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from covins.covariance._recursion import advance, advance_numpy
 from covins.covariance.discretize import GAUSS2, structured_step
@@ -137,6 +138,24 @@ def _initial_state(model: ErrorModel, flight, sources):
     return P0, p_cc, p_cs, p_ss
 
 
+def _live_blocks(model: ErrorModel) -> ErrorModel:
+    """The model without the blocks none of whose states can carry variance
+    (every sigma0 and noise zero): sensor states are driven by their own noise
+    only, so such states stay exactly zero and add nothing to any other state."""
+    blocks = tuple(b for b in model.blocks if any(s.sigma0 > 0 or s.noise > 0 for s in b.states))
+    return model if len(blocks) == len(model.blocks) else replace(model, blocks=blocks)
+
+
+def _in_full_layout(result: CovarianceResult, model: ErrorModel) -> CovarianceResult:
+    """A result of :func:`_live_blocks`'s model put back into ``model``'s layout
+    (the dropped states' variances zero, the sources indexed in the full layout)."""
+    keep = np.array([model.layout.index(name) for name in result.model.layout.names])
+    state_var = np.zeros((result.time.size, model.layout.size))
+    state_var[:, keep] = result.state_var
+    sources = tuple(replace(s, index=model.layout.index(s.state)) for s in result.sources)
+    return replace(result, model=model, state_var=state_var, sources=sources)
+
+
 def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
               max_angle: float = 0.05, budget: bool = True, chunk: int = 512,
               progress=None, compiled: bool = True) -> CovarianceResult:
@@ -150,7 +169,9 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         Increasing output times in [0, flight.duration], s.
     max_step : float
         Longest internal step, s (shortened so that no Markov state decays by
-        more than exp(-0.25) in one step).
+        more than exp(-0.25) in one step). Blocks whose states all have zero
+        sigma and noise are left out of the propagation (they stay zero; their
+        variances are reported as zeros) and do not shorten it.
     max_angle : float
         Largest heading + pitch + roll change in one step, rad (keeps the
         Magnus error small where the sensor axes turn).
@@ -167,6 +188,11 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     -------
     CovarianceResult
     """
+    live = _live_blocks(model)
+    if live is not model:          # blocks that stay zero: left out, put back as zeros
+        result = propagate(live, flight, times, max_step=max_step, max_angle=max_angle,
+                           budget=budget, chunk=chunk, progress=progress, compiled=compiled)
+        return _in_full_layout(result, model)
     start_clock = _time.perf_counter()
     times = np.asarray(times, dtype=float)
     if times.ndim != 1 or times.size == 0 or np.any(np.diff(times) <= 0):
@@ -256,38 +282,39 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
 
     # discretisation (numpy, vectorised) of the next chunk runs in a worker thread
     # while the recursion of this one runs here: numpy and the kernel release the GIL
-    pool = ThreadPoolExecutor(max_workers=2)
-    pending = [pool.submit(discretise, lo) for lo in range(0, steps, chunk)[:2]]
-    for lo in range(0, steps, chunk):
-        hi, ops, inc = pending.pop(0).result()
-        ahead = lo + 2 * chunk
-        if ahead < steps:
-            pending.append(pool.submit(discretise, ahead))
-        # outputs recorded after local step i of this chunk
-        sel = np.nonzero((record >= lo + 1) & (record <= hi))[0]
-        sel = sel[sel >= first]
-        rec_cc, rec_ss = np.empty((sel.size, nc, nc)), np.empty((sel.size, ns))
-        rec_diag, rec_ll, rec_own = (np.empty((sel.size, S, nc)), np.empty((sel.size, S)),
-                                     np.empty((sel.size, S)))
-        kernel(ops.phi_a, ops.phi_b, ops.phi_d, ops.q_cc, ops.q_cs, ops.q_ss,
-               (p_cc, p_cs, p_ss), src if budget else None,
-               (record[sel] - lo - 1, rec_cc, rec_ss, rec_diag, rec_ll, rec_own))
-        if terms is not None:
-            dP, d_diag, d_ll = advance_responses(J, terms, ops.phi_a, inc,
-                                                 record[sel] - lo - 1, G, S_aff)
-            rec_cc += dP
-            if budget:
-                has = aff_src >= 0
-                rec_diag[:, aff_src[has]] += d_diag[:, has]
-                rec_ll[:, aff_src[has]] += d_ll[:, has]
-        if sel.size:
-            span = slice(sel[0], sel[-1] + 1)         # outputs are in time order
-            out_cc[span], out_ss[span] = rec_cc, rec_ss
-            if budget:
-                b_core[span], b_latlon[span], b_own[span] = rec_diag, rec_ll, rec_own
-        if progress is not None:
-            progress(hi, steps)
-    pool.shutdown()
+    # (one BLAS thread: the products are small and batched, and two threads of
+    # our own already share the cores)
+    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(max_workers=2) as pool:
+        pending = [pool.submit(discretise, lo) for lo in range(0, steps, chunk)[:2]]
+        for lo in range(0, steps, chunk):
+            hi, ops, inc = pending.pop(0).result()
+            ahead = lo + 2 * chunk
+            if ahead < steps:
+                pending.append(pool.submit(discretise, ahead))
+            # outputs recorded after local step i of this chunk
+            sel = np.nonzero((record >= lo + 1) & (record <= hi))[0]
+            sel = sel[sel >= first]
+            rec_cc, rec_ss = np.empty((sel.size, nc, nc)), np.empty((sel.size, ns))
+            rec_diag, rec_ll, rec_own = (np.empty((sel.size, S, nc)), np.empty((sel.size, S)),
+                                         np.empty((sel.size, S)))
+            kernel(ops.phi_a, ops.phi_b, ops.phi_d, ops.q_cc, ops.q_cs, ops.q_ss,
+                   (p_cc, p_cs, p_ss), src if budget else None,
+                   (record[sel] - lo - 1, rec_cc, rec_ss, rec_diag, rec_ll, rec_own))
+            if terms is not None:
+                dP, d_diag, d_ll = advance_responses(J, terms, ops.phi_a, inc,
+                                                     record[sel] - lo - 1, G, S_aff)
+                rec_cc += dP
+                if budget:
+                    has = aff_src >= 0
+                    rec_diag[:, aff_src[has]] += d_diag[:, has]
+                    rec_ll[:, aff_src[has]] += d_ll[:, has]
+            if sel.size:
+                span = slice(sel[0], sel[-1] + 1)         # outputs are in time order
+                out_cc[span], out_ss[span] = rec_cc, rec_ss
+                if budget:
+                    b_core[span], b_latlon[span], b_own[span] = rec_diag, rec_ll, rec_own
+            if progress is not None:
+                progress(hi, steps)
     out_var = np.concatenate([np.diagonal(out_cc, axis1=1, axis2=2), out_ss], axis=1)
     if not budget:
         b_core = b_latlon = b_own = None

@@ -217,12 +217,12 @@ def _end_point_responses(model, blocks, vt, w0, flight, t0, h) -> tuple[np.ndarr
     return y[inverse[:n]], y[inverse[n:]]
 
 
-def _grouped_sums(add, model, blocks, vt, w0, drive) -> bool:
+def _grouped_sums(add, model, blocks, vt, w0, drive, upto: int | None = None) -> bool:
     """The tone coefficients b_k block by block, each with only
     its three rows (tilt for gyros, velocity for accelerometers) and its live
-    harmonics (2K for the anisoelastic products, K for the linear columns),
-    passed as add(nu, b_k (N, M, 3, nb), first row, columns); False when no
-    harmonic has a term."""
+    harmonics (2K for the anisoelastic products, K for the linear columns;
+    none above ``upto``), passed as add(nu, b_k (N, M, 3, nb), first row,
+    columns); False when no harmonic has a term."""
     from covins.vibration.rectification import PAIRS
 
     layout = model.layout
@@ -235,6 +235,8 @@ def _grouped_sums(add, model, blocks, vt, w0, drive) -> bool:
             g2 = np.stack([_product_coefficients(vt, drive.f_s, a, b)[:, 1:] for a, b in PAIRS],
                           -1)                                              # (N, 2K, 3)
             live = np.any(g2 != 0, axis=(0, 2))
+            if upto is not None:
+                live[upto:] = False
             if not live.any():
                 continue
             coeff = -drive.c_sn[:, None, :, :] * g2[:, live, None, :]      # (N, M, 3 rows, 3)
@@ -271,9 +273,10 @@ def _grouped_sums(add, model, blocks, vt, w0, drive) -> bool:
 # its Neumann series, three terms. A_k A_l = 0 (tilt to velocity twice), so the
 # core-core part of the averaged product vanishes.
 
-def _vibration_terms(model, drive):
+def _vibration_terms(model, drive, tones_only: bool = False):
     """The sensor columns' coefficients on the velocity and tilt rows (3..8),
-    B_l (N, 2K + 1, 6, m) complex at every harmonic (m affected columns),
+    B_l (N, 2K + 1, 6, m) complex at every harmonic (m affected columns; with
+    ``tones_only`` the harmonics above K are left zero),
     f_k = C_s^n v~_k (N, K + 1, 3) at the tones, the harmonics' frequencies
     (2K + 1,) and the affected columns."""
     vt, w0 = harmonic_coefficients(model.vibration_tones)
@@ -286,10 +289,12 @@ def _vibration_terms(model, drive):
 
     def add(nu, coeff, row0, cols):
         rows = slice(row0 - 3, row0 - 3 + coeff.shape[2])
-        for j, k in enumerate(np.rint(np.asarray(nu) / w0).astype(int)):
-            B[:, k, rows, cols] += coeff[:, j]            # basic slices: views, no copies
+        k = np.rint(np.asarray(nu) / w0).astype(int)                  # distinct harmonics
+        if np.all(np.diff(k) == 1):        # consecutive: a slice, written in place
+            k = slice(k[0], k[-1] + 1)
+        B[:, k, rows, cols] += coeff
 
-    _grouped_sums(add, model, blocks, vt, w0, drive)
+    _grouped_sums(add, model, blocks, vt, w0, drive, upto=K if tones_only else None)
     f = np.einsum("nij,jk->nki", drive.c_sn, vt)                     # (N, K + 1, 3)
     return B, f, w0 * np.arange(2 * K + 1), affected
 
@@ -312,12 +317,12 @@ def _tilt_amplitudes(B, nu, A):
     constant part of conj(A_k) B_k / (j nu) is then zero); the third is a
     further |A| / nu ~ 1e-7 smaller."""
     n, H, _, m = B.shape
-    flat = np.moveaxis(B, 1, 2).reshape(n, 6, H * m)                     # rows 3..8
-    A_att = np.ascontiguousarray(A[:, _ATT, 3:9])
-    AB = (A_att @ flat.real + 1j * (A_att @ flat.imag)).reshape(n, 3, H, m)
+    # A real, B complex: A B as one real product on B's (re, im) pairs
+    Bl = np.ascontiguousarray(B[:, 1:]).view(float)                        # (N, H - 1, 6, 2 m)
+    AB = (np.ascontiguousarray(A[:, None, _ATT, 3:9]) @ Bl).view(complex)  # (N, H - 1, 3, m)
     jn = 1j * nu[1:, None, None]
     X = np.zeros((n, H, 3, m), dtype=complex)
-    X[:, 1:] = B[:, 1:, 3:6] / jn + np.moveaxis(AB, 2, 1)[:, 1:] / jn**2
+    X[:, 1:] = (B[:, 1:, 3:6] + AB / jn) / jn
     return X
 
 
@@ -331,7 +336,7 @@ def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray
     X_k = L^{-1} B_k - L^{-2} B_k', with B_k' the slope between the two points:
     in a turn the correction is a relative rate / nu ~ 5e-4 of the drift, 2e-5
     of the sigmas, and the slope's own error a few per cent of that."""
-    terms = [_vibration_terms(model, d) for d in drives]
+    terms = [_vibration_terms(model, d, tones_only=True) for d in drives]
     f_k = terms[0][1].shape[1] - 1
     nu, affected = terms[0][2][:f_k + 1], terms[0][3]
     slope = (terms[1][0] - terms[0][0])[:, 1:f_k + 1, 3:6] / dt[:, None, None, None]
@@ -340,9 +345,18 @@ def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray
         X = _tilt_amplitudes(B[:, :f_k + 1], nu, A)
         X[:, 1:] -= slope / (1j * nu[1:, None, None]) ** 2
         c = np.zeros((len(f), model.n_core, model.layout.size - model.n_core))
-        c[:, _VEL, affected] = 2 * np.einsum("nkij,nkjm->nim", np.conj(_skew(f)), X).real
+        c[:, _VEL, affected] = 2 * _cross_sum(np.conj(np.moveaxis(f, 1, 0)),
+                                              np.moveaxis(X, 1, 0)).real
         out.append(c)
     return out[0], out[1]
+
+
+def _cross_sum(f, U):
+    """sum_k f_k x U_k, f (K, N, 3), U (K, N, 3, m) complex: (N, 3, m)."""
+    out = np.empty(U.shape[1:], dtype=complex)
+    for i, (a, b) in enumerate(((1, 2), (2, 0), (0, 1))):
+        out[:, i] = (f[..., a, None] * U[:, :, b] - f[..., b, None] * U[:, :, a]).sum(axis=0)
+    return out
 
 
 def oscillating_parts(model, drive, t, A) -> tuple[np.ndarray, np.ndarray]:
@@ -352,49 +366,59 @@ def oscillating_parts(model, drive, t, A) -> tuple[np.ndarray, np.ndarray]:
 
         Y = 2 Re [A(F_1) + A_bar A(F_2) + A_bar^2 A(F_3)],
         V = -2 Re [A(F_2) B + 2 A_bar A(F_3) B + 3 A_bar^2 A(F_4) B]     (L^{-2}),
-        W = 2 Re sum_q A_bar^{q-1} sum_{k, l} e^{j mu t} A_k X_l / (j mu)^q,  mu = nu_k +- nu_l,
+        W = 2 Re sum_q A_bar^{q-1} sum_{k, l, +-} e^{j mu t} f_k x X_l^(+-) / (j mu)^q,
 
-    A(F) the matrix with [F x] in the velocity-from-tilt block.
+    mu = nu_k +- nu_l != 0, A(F) the matrix with [F x] in the velocity-from-tilt
+    block, X_l^(+) = X_l (:func:`_tilt_amplitudes`, tilt rows), X_l^(-) = conj(X_l).
+    The A_bar terms matter through the altitude row (A_bar takes the vertical
+    velocity oscillation into altitude). With phasors e_k = e^{j nu_k t} the
+    pair sums factor, e^{j mu t} = e_k e_l^(+-): W's sums are
+    sum_k (e_k f_k) x (R_q^(+-) (e_l^(+-) X_l^(+-)))_k, R_q^(+-) the constant
+    matrices (j (nu_k +- nu_l))^-q, one matrix product each. B enters V only
+    through its columns that reach the tilt rows.
     """
     B, f, nu, affected = _vibration_terms(model, drive)
     n, nc = len(drive), model.n_core
     K = f.shape[1] - 1
-    tone = nu[:K + 1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.where(tone > 0, 1.0 / (1j * np.where(tone > 0, tone, 1.0)), 0.0)
-    ph = np.exp(1j * tone[None, :] * t[:, None])                            # (N, K + 1)
-    Fq = [np.einsum("nk,nki->ni", ph * inv**q, f) for q in range(1, 5)]      # (N, 3) each
+    tone = nu[1:K + 1]
+    ph = np.exp(1j * nu[None, 1:] * t[:, None])                            # e_l, l = 1..2K
+    fp = ph[:, :K, None] * f[:, 1:]                                        # e_k f_k (N, K, 3)
+    Fq = [np.einsum("nki,k->ni", fp, (1.0 / (1j * tone)) ** q) for q in range(1, 5)]
 
     def pad(x):                   # velocity rows into the core
         out = np.zeros((n, nc) + x.shape[2:], dtype=x.dtype)
         out[:, _VEL] = x
         return out
 
-    def amat(F):
-        out = np.zeros((n, nc, nc), dtype=complex)
-        out[:, _VEL, _ATT] = _skew(F)
-        return out
+    def neumann(x0, x1, x2, weights=(1, 1, 1)):   # 2 Re [x0 + A x1 + A^2 x2] (x on velocity rows)
+        a1, a2 = np.ascontiguousarray(A[:, :, _VEL]), np.ascontiguousarray((A @ A)[:, :, _VEL])
+        out = weights[0] * pad(x0)
+        out += weights[1] * (a1 @ x1.real + 1j * (a1 @ x1.imag))
+        out += weights[2] * (a2 @ x2.real + 1j * (a2 @ x2.imag))
+        return 2 * out.real
 
-    Y = 2 * (amat(Fq[0]) + A @ amat(Fq[1]) + A @ (A @ amat(Fq[2]))).real
+    Y = np.zeros((n, nc, nc))
+    Y[:, :, _ATT] = neumann(*(_skew(F) for F in Fq[:3]))
     Bbar = model.evaluate(drive).coupling
-    M = [pad(_skew(F) @ Bbar[:, _ATT]) for F in Fq[1:]]
-    V = -2 * (M[0] + 2 * (A @ M[1]) + 3 * (A @ (A @ M[2]))).real
-    # W: the pair tones; X_l on the tilt rows, with e^{+j nu_l} and (conj) e^{-j nu_l}
-    X = _tilt_amplitudes(B, nu, A)                                          # (N, H, 3, m)
-    S = [np.zeros((n, 3, affected.size), dtype=complex) for _ in range(3)]
-    for sign, Xs in ((1.0, X), (-1.0, np.conj(X))):
-        mu = tone[1:, None] + sign * nu[None, 1:]                          # (K, H - 1)
+    V = np.zeros((n, nc, Bbar.shape[2]))
+    cols = np.nonzero(np.any(Bbar[:, _ATT] != 0, axis=(0, 1)))[0]   # B's columns on the tilt rows
+    if cols.size:
+        Bt = Bbar[:, _ATT][:, :, cols]
+        V[:, :, cols] = -neumann(*(_skew(F) @ Bt for F in Fq[1:]), weights=(1, 2, 3))
+    # harmonics first, so that each R_q product is one matrix product over (N, 3, m)
+    Xt = np.moveaxis(_tilt_amplitudes(B, nu, A)[:, 1:], 1, 0)             # (2K, N, 3, m)
+    m = Xt.shape[-1]
+    fpt = np.ascontiguousarray(np.moveaxis(fp, 1, 0))                      # (K, N, 3)
+    S = [np.zeros((n, 3, m), dtype=complex) for _ in range(3)]
+    for sign in (1.0, -1.0):
+        mu = tone[:, None] + sign * nu[None, 1:]                           # (K, 2K)
         live = mu != 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            imu = np.where(live, 1.0 / (1j * np.where(live, mu, 1.0)), 0.0)
-        e = np.exp(1j * mu[None] * t[:, None, None]) * live                # (N, K, H - 1)
-        fk = _skew(f[:, 1:])                                                # (N, K, 3, 3)
-        Xf = Xs[:, 1:].reshape(n, Xs.shape[1] - 1, -1)                      # (N, H - 1, 3 m)
+        inv = np.where(live, 1.0 / (1j * np.where(live, mu, 1.0)), 0.0)
+        Xp = ph.T[:, :, None, None] * Xt
+        Xp = (Xp if sign > 0 else np.conj(Xp)).reshape(2 * K, -1)
         for q in range(3):
-            T = ((e * imu**(q + 1)) @ Xf).reshape(n, K, 3, -1)              # (N, K, 3, m)
-            S[q] += (fk @ T).sum(axis=1)
-    W = 2 * (pad(S[0]) + A @ pad(S[1]) + A @ (A @ pad(S[2]))).real
-    V[:, :, affected] += W
+            S[q] += _cross_sum(fpt, (inv ** (q + 1) @ Xp).reshape(K, n, 3, m))
+    V[:, :, affected] += neumann(*S)
     return Y, V
 
 
@@ -403,9 +427,14 @@ def _step_end_points(flight, t0, h):
     phase) and, for each step's start (first N) and end (last N), its point."""
     starts = np.array([p.t0 for p in flight.phases])
     ph = np.clip(np.searchsorted(starts, t0 + 0.5 * h, side="right") - 1, 0, len(starts) - 1)
-    keys = np.column_stack([np.concatenate([ph, ph]), np.concatenate([t0, t0 + h])])
-    points, inverse = np.unique(keys, axis=0, return_inverse=True)
-    return points, inverse.reshape(-1)
+    phase, t = np.concatenate([ph, ph]), np.concatenate([t0, t0 + h])
+    order = np.lexsort((t, phase))                   # by phase, then time
+    new = np.ones(order.size, dtype=bool)
+    new[1:] = (np.diff(phase[order]) != 0) | (np.diff(t[order]) != 0)
+    inverse = np.empty(order.size, dtype=int)
+    inverse[order] = np.cumsum(new) - 1
+    first = order[new]
+    return np.column_stack([phase[first], t[first]]).astype(float), inverse
 
 
 def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np.ndarray]:

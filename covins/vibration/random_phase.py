@@ -189,7 +189,7 @@ def random_phase_terms(model) -> RandomPhaseTerms | None:
         if state.kind != "constant":
             raise InputError(f"random-phase vibration terms need random-constant sensor "
                              f"coefficients; {state.name} is {state.kind}", key="phases")
-    g2_start = layout["gyro_g2"].start - nc
+    g2_start = layout["gyro_g2"].start - nc if "gyro_g2" in layout else -10
     g2 = np.array([int(np.nonzero(affected == g2_start + i)[0][0]) if g2_start + i in affected
                    else -1 for i in range(3)])
     C = _coherence_matrix(env)
