@@ -144,20 +144,57 @@ def _slaved_from_sums(A, dA, Sb, Sd, S2) -> np.ndarray:
     return y
 
 
-def _point_sums(model, blocks, vt, w0, drive, t, width: int) -> np.ndarray:
-    """S_q (N, 4, nc, width) of :func:`slaved_response` for b_k of ``drive`` at t,
-    block by block (see :func:`_grouped_sums`)."""
-    out = np.zeros((t.size, 4, model.n_core, width))
+def _point_sums(model, terms, w0, phasors, width: int) -> np.ndarray:
+    """S_q (N, 4, nc, width) of :func:`slaved_response` for the tone coefficients
+    ``terms`` (:func:`_tone_terms`) at the times of ``phasors`` (e^{j k w0 t},
+    (N, 2K + 1)). With b_k = sum_r a_kr u_r (real basis vectors u_r, complex
+    amplitudes a_kr) the sum over the harmonics is one of the amplitudes,
 
-    def add(nu, coeff, row0, cols):
-        out[..., cols] += _harmonic_sums(nu, t, (coeff,), model.n_core, row0)[0]
+        S_q = sum_r u_r 2 Re sum_k e^{j nu_k t} a_kr / (j nu_k)^q."""
+    out = np.zeros((phasors.shape[0], 4, model.n_core, width))
+    for k, basis, amp, row0, cols in terms:
+        jn = 1j * w0 * k
+        weights = phasors[:, None, k] / jn ** np.arange(1, 5)[:, None]           # (N, 4, M)
+        M, R, nb = amp.shape[1:]
+        sums = 2 * (weights @ amp.reshape(amp.shape[0], M, R * nb)).real       # (N, 4, R nb)
+        out[:, :, row0:row0 + 3, cols] = _combine(basis[:, None],
+                                                  sums.reshape(-1, 4, R, nb))
+    return out
 
-    _grouped_sums(add, model, blocks, vt, w0, drive)
+
+def _combine(basis, amp):
+    """sum_r amp[..., r, j] basis[..., r, :, j]: the columns (..., 3, nb) from
+    their basis vectors (..., R, 3, nb) and amplitudes (..., R, nb)."""
+    out = amp[..., 0, None, :] * basis[..., 0, :, :]
+    for r in range(1, amp.shape[-2]):
+        out += amp[..., r, None, :] * basis[..., r, :, :]
     return out
 
 
 #: Time step of the central differences for b' and A', s.
 _DELTA = 1e-3
+
+
+def _end_point_groups(model, flight, points):
+    """The step-end points (:func:`_step_end_points`) phase by phase: their
+    indices, times t, the points c = t clipped to [_DELTA, duration - _DELTA]
+    and the drives at c - _DELTA, c, c + _DELTA from that phase."""
+    for p in np.unique(points[:, 0]).astype(int):
+        sel = np.nonzero(points[:, 0] == p)[0]
+        t = points[sel, 1]
+        c = np.clip(t, _DELTA, flight.duration - _DELTA)
+        drives = [model.drive(flight.sample(x, phase=p)) for x in (c - _DELTA, c, c + _DELTA)]
+        yield p, sel, t, c, drives
+
+
+def _differences(lo, mid, hi, t, c):
+    """(x, x', x'') at t from x at c - _DELTA, c, c + _DELTA (arrays (N, ...)):
+    central differences about c, Taylor-continued from c back to t."""
+    d1, d2 = (hi - lo) / (2 * _DELTA), (hi - 2 * mid + lo) / _DELTA**2
+    s = (t - c).reshape((-1,) + (1,) * (mid.ndim - 1))
+    if np.any(s != 0):
+        return mid + d1 * s + d2 * s**2 / 2, d1 + d2 * s, d2
+    return mid, d1, d2
 
 
 def step_end_derivatives(model, flight, t0, h, evaluate):
@@ -181,24 +218,11 @@ def step_end_derivatives(model, flight, t0, h, evaluate):
 
     points, inverse = _step_end_points(flight, t0, h)
     out = None
-    for p in np.unique(points[:, 0]).astype(int):
-        sel = np.nonzero(points[:, 0] == p)[0]
-        t = points[sel, 1]
-        # central differences about c, inside the flight; Taylor back to t (c = t
-        # except within _DELTA of the flight's ends)
-        c = np.clip(t, _DELTA, flight.duration - _DELTA)
-        drives = [model.drive(flight.sample(x, phase=p)) for x in (c - _DELTA, c, c + _DELTA)]
+    for _, sel, t, c, drives in _end_point_groups(model, flight, points):
         # linear in the coefficients: differences of the sums are the sums of the differences
-        X_lo, X_c, X_hi = (evaluate(d, t) for d in drives)
-        A_lo, A_c, A_hi = (core_dynamics(d, model.earth, model.baro) for d in drives)
-        dX, d2X = (X_hi - X_lo) / (2 * _DELTA), (X_hi - 2 * X_c + X_lo) / _DELTA**2
-        dA, d2A = (A_hi - A_lo) / (2 * _DELTA), (A_hi - 2 * A_c + A_lo) / _DELTA**2
-        s = (t - c).reshape((-1,) + (1,) * (X_c.ndim - 1))
-        if np.any(s != 0):      # Taylor from c back to t
-            s3 = s.reshape(-1, 1, 1)
-            A_c, dA = A_c + dA * s3 + d2A * s3**2 / 2, dA + d2A * s3
-            X_c, dX = X_c + dX * s + d2X * s**2 / 2, dX + d2X * s
-        part = (X_c, dX, d2X, A_c, dA)
+        X = _differences(*(evaluate(d, t) for d in drives), t, c)
+        A = _differences(*(core_dynamics(d, model.earth, model.baro) for d in drives), t, c)
+        part = X + A[:2]
         if out is None:
             out = tuple(np.zeros((points.shape[0],) + x.shape[1:]) for x in part)
         for o, x in zip(out, part):
@@ -206,27 +230,25 @@ def step_end_derivatives(model, flight, t0, h, evaluate):
     return out, inverse
 
 
-def _end_point_responses(model, blocks, vt, w0, flight, t0, h) -> tuple[np.ndarray, np.ndarray]:
-    """y(t0) and y(t1) per step (see :func:`slaved_response`), with y at each
-    step end from the step's own flight phase (:func:`step_end_derivatives`)."""
-    n = t0.size
-    width = sum(model.layout[b.name].stop - model.layout[b.name].start for b in blocks)
-    (S, dS, d2S, A, dA), inverse = step_end_derivatives(
-        model, flight, t0, h, lambda d, t: _point_sums(model, blocks, vt, w0, d, t, width))
-    y = _slaved_from_sums(A, dA, S, dS, d2S)
-    return y[inverse[:n]], y[inverse[n:]]
+def _tone_terms(model, blocks, vt, drive, upto: int | None = None) -> list:
+    """The tone coefficients b_k of the vibrated blocks, factored.
 
+    Block by block, b_k (N, M, 3, nb) on the block's three rows (tilt for
+    gyros, velocity for accelerometers) at its live harmonics (2K for the
+    anisoelastic products, K for the linear columns; none above ``upto``) is
 
-def _grouped_sums(add, model, blocks, vt, w0, drive, upto: int | None = None) -> bool:
-    """The tone coefficients b_k block by block, each with only
-    its three rows (tilt for gyros, velocity for accelerometers) and its live
-    harmonics (2K for the anisoelastic products, K for the linear columns;
-    none above ``upto``), passed as add(nu, b_k (N, M, 3, nb), first row,
-    columns); False when no harmonic has a term."""
+        b_k[:, :, j] = sum_r a_kr[:, j] u_r[:, :, j],
+
+    u_r real basis vectors (N, R, 3, nb) that turn with C_s^n, a_kr complex
+    amplitudes (N or 1, M, R, nb): for the anisoelastic products R = 1,
+    u = -C_s^n e_i and a_k = P_ik; for the linear columns R = 3 (the sensor
+    axes a), u_a = +-C_s^n c(e_a) (the block's columns at f_s = e_a) and
+    a_ka = v~_ak. Returns (harmonics k (M,), u, a, first row, columns) per
+    block with a term."""
     from covins.vibration.rectification import PAIRS
 
     layout = model.layout
-    probe, pos, any_term = None, 0, False
+    probe, pos, terms = None, 0, []
     for block in blocks:
         width = layout[block.name].stop - layout[block.name].start
         cols = slice(pos, pos + width)
@@ -239,21 +261,20 @@ def _grouped_sums(add, model, blocks, vt, w0, drive, upto: int | None = None) ->
                 live[upto:] = False
             if not live.any():
                 continue
-            coeff = -drive.c_sn[:, None, :, :] * g2[:, live, None, :]      # (N, M, 3 rows, 3)
-            add((np.nonzero(live)[0] + 1) * w0, coeff, 6, cols)
+            terms.append((np.nonzero(live)[0] + 1, -drive.c_sn[:, None],
+                          g2[:, live, None, :], 6, cols))
         else:
             live = np.any(vt[:, 1:] != 0, axis=0)
             if not live.any():
                 continue
             probe = _unit_probe(drive) if probe is None else probe
             unit = block.type.columns(probe)                              # (3 axes, 3, nb)
-            c = np.einsum("ak,asj->ksj", vt[:, 1:][:, live], unit)          # (M, 3, nb)
             row0, sign = (6, -1.0) if block.type.target == "gyro" else (3, 1.0)
-            c_sn = sign * drive.c_sn[:, None]
-            coeff = c_sn @ c.real + 1j * (c_sn @ c.imag)                    # (N, M, 3, nb)
-            add((np.nonzero(live)[0] + 1) * w0, coeff, row0, cols)
-        any_term = True
-    return any_term
+            basis = sign * (drive.c_sn[:, None] @ unit[None])            # (N, 3 axes, 3, nb)
+            amp = np.broadcast_to(vt[:, 1:][:, live].T[None, :, :, None],
+                                  (1, int(live.sum()), 3, width))
+            terms.append((np.nonzero(live)[0] + 1, basis, amp, row0, cols))
+    return terms
 
 
 # -- the vibration in the core's f^n x tilt coupling (fixed phases) -----------------------
@@ -273,30 +294,16 @@ def _grouped_sums(add, model, blocks, vt, w0, drive, upto: int | None = None) ->
 # its Neumann series, three terms. A_k A_l = 0 (tilt to velocity twice), so the
 # core-core part of the averaged product vanishes.
 
-def _vibration_terms(model, drive, tones_only: bool = False):
-    """The sensor columns' coefficients on the velocity and tilt rows (3..8),
-    B_l (N, 2K + 1, 6, m) complex at every harmonic (m affected columns; with
-    ``tones_only`` the harmonics above K are left zero),
-    f_k = C_s^n v~_k (N, K + 1, 3) at the tones, the harmonics' frequencies
-    (2K + 1,) and the affected columns."""
-    vt, w0 = harmonic_coefficients(model.vibration_tones)
-    K = vt.shape[1] - 1
+def _affected(model, blocks) -> np.ndarray:
+    """The columns (into the sensor states) of the vibrated blocks, in order."""
     layout, nc = model.layout, model.n_core
-    blocks = _vibrated_blocks(model)
-    affected = np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
-                               for b in blocks] + [np.zeros(0, dtype=int)]).astype(int)
-    B = np.zeros((len(drive), 2 * K + 1, 6, affected.size), dtype=complex)
+    return np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
+                           for b in blocks] + [np.zeros(0, dtype=int)]).astype(int)
 
-    def add(nu, coeff, row0, cols):
-        rows = slice(row0 - 3, row0 - 3 + coeff.shape[2])
-        k = np.rint(np.asarray(nu) / w0).astype(int)                  # distinct harmonics
-        if np.all(np.diff(k) == 1):        # consecutive: a slice, written in place
-            k = slice(k[0], k[-1] + 1)
-        B[:, k, rows, cols] += coeff
 
-    _grouped_sums(add, model, blocks, vt, w0, drive, upto=K if tones_only else None)
-    f = np.einsum("nij,jk->nki", drive.c_sn, vt)                     # (N, K + 1, 3)
-    return B, f, w0 * np.arange(2 * K + 1), affected
+def _tone_forces(drive, vt) -> np.ndarray:
+    """f_k = C_s^n v~_k at the tones, harmonic first (K + 1, N, 3) complex."""
+    return np.einsum("nij,jk->kni", drive.c_sn, vt)
 
 
 def _skew(v):
@@ -310,19 +317,39 @@ def _skew(v):
 _ATT, _VEL = slice(6, 9), slice(3, 6)
 
 
-def _tilt_amplitudes(B, nu, A):
-    """X_l = L_l^{-1} B_l on the tilt rows (N, H, 3, m), two Neumann terms:
-    B_l / (j nu_l) + A B_l / (j nu_l)^2 (B on rows 3..8). The second matters
-    where the first cancels in the sculling (a tone against itself: the
-    constant part of conj(A_k) B_k / (j nu) is then zero); the third is a
-    further |A| / nu ~ 1e-7 smaller."""
-    n, H, _, m = B.shape
-    # A real, B complex: A B as one real product on B's (re, im) pairs
-    Bl = np.ascontiguousarray(B[:, 1:]).view(float)                        # (N, H - 1, 6, 2 m)
-    AB = (np.ascontiguousarray(A[:, None, _ATT, 3:9]) @ Bl).view(complex)  # (N, H - 1, 3, m)
-    jn = 1j * nu[1:, None, None]
-    X = np.zeros((n, H, 3, m), dtype=complex)
-    X[:, 1:] = (B[:, 1:, 3:6] + AB / jn) / jn
+def _harmonics(k):
+    """The harmonics k (increasing) as a slice where they are consecutive."""
+    return slice(int(k[0]), int(k[-1]) + 1) if np.all(np.diff(k) == 1) else k
+
+
+def _tilt_columns(terms, H: int, n: int, m: int) -> np.ndarray:
+    """b_k on the tilt rows (gyro blocks), harmonic first (H, N, 3, m) complex."""
+    out = np.zeros((H, n, 3, m), dtype=complex)
+    for k, basis, amp, row0, cols in terms:
+        if row0 == 6:
+            out[_harmonics(k), :, :, cols] = _combine(basis, np.moveaxis(amp, 1, 0))
+    return out
+
+
+def _tilt_amplitudes(terms, A, w0, H: int, m: int) -> np.ndarray:
+    """X_k = L_k^{-1} b_k on the tilt rows, harmonic first (H, N, 3, m)
+    (X_0 = 0), two Neumann terms: b_k / (j nu_k) + A b_k / (j nu_k)^2, b_k on
+    its block's rows. The second matters where the first cancels in the
+    sculling (a tone against itself: the constant part of conj(A_k) B_k / (j nu)
+    is then zero); the third is a further |A| / nu ~ 1e-7 smaller.
+
+    With b_k = sum_r a_kr u_r (:func:`_tone_terms`) both are sums over the
+    basis vectors, X_k = sum_r a_kr / (j nu_k) (u_r + (A u_r) / (j nu_k)),
+    u_r on the tilt rows only for the gyro blocks."""
+    X = np.zeros((H, A.shape[0], 3, m), dtype=complex)
+    for k, basis, amp, row0, cols in terms:
+        jn = (1j * w0 * k)[:, None, None, None]
+        a = np.moveaxis(amp, 1, 0) / jn                                    # (M, N | 1, R, nb)
+        Au = A[:, None, _ATT, row0:row0 + 3] @ basis                     # (N, R, 3, nb)
+        x = _combine(Au, a / jn)
+        if row0 == 6:                   # gyro blocks: b_k on the tilt rows
+            x += _combine(basis, a)
+        X[_harmonics(k), :, :, cols] = x
     return X
 
 
@@ -336,17 +363,21 @@ def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray
     X_k = L^{-1} B_k - L^{-2} B_k', with B_k' the slope between the two points:
     in a turn the correction is a relative rate / nu ~ 5e-4 of the drift, 2e-5
     of the sigmas, and the slope's own error a few per cent of that."""
-    terms = [_vibration_terms(model, d, tones_only=True) for d in drives]
-    f_k = terms[0][1].shape[1] - 1
-    nu, affected = terms[0][2][:f_k + 1], terms[0][3]
-    slope = (terms[1][0] - terms[0][0])[:, 1:f_k + 1, 3:6] / dt[:, None, None, None]
+    vt, w0 = harmonic_coefficients(model.vibration_tones)
+    K = vt.shape[1] - 1
+    blocks = _vibrated_blocks(model)
+    affected = _affected(model, blocks)
+    n, m = len(drives[0]), affected.size
+    terms = [_tone_terms(model, blocks, vt, d, upto=K) for d in drives]
+    jn = 1j * w0 * np.arange(1, K + 1)[:, None, None, None]
+    slope = (_tilt_columns(terms[1], K + 1, n, m)
+             - _tilt_columns(terms[0], K + 1, n, m))[1:] / dt[:, None, None]
     out = []
-    for (B, f, _, _), A in zip(terms, cores):
-        X = _tilt_amplitudes(B[:, :f_k + 1], nu, A)
-        X[:, 1:] -= slope / (1j * nu[1:, None, None]) ** 2
-        c = np.zeros((len(f), model.n_core, model.layout.size - model.n_core))
-        c[:, _VEL, affected] = 2 * _cross_sum(np.conj(np.moveaxis(f, 1, 0)),
-                                              np.moveaxis(X, 1, 0)).real
+    for tm, d, A in zip(terms, drives, cores):
+        X = _tilt_amplitudes(tm, A, w0, K + 1, m)[1:]
+        X -= slope / jn**2
+        c = np.zeros((n, model.n_core, model.layout.size - model.n_core))
+        c[:, _VEL, affected] = 2 * _cross_sum(np.conj(_tone_forces(d, vt)[1:]), X).real
         out.append(c)
     return out[0], out[1]
 
@@ -359,7 +390,8 @@ def _cross_sum(f, U):
     return out
 
 
-def oscillating_parts(model, drive, t, A) -> tuple[np.ndarray, np.ndarray]:
+def oscillating_parts(model, drive, t, A, terms=None,
+                      phasors=None) -> tuple[np.ndarray, np.ndarray]:
     """Y (N, n_c, n_c) and W + V (N, n_c, n_s) at the times t (see above).
 
     With weights over the tones, F_q = sum_k e^{j nu_k t} f_k / (j nu_k)^q,
@@ -376,14 +408,22 @@ def oscillating_parts(model, drive, t, A) -> tuple[np.ndarray, np.ndarray]:
     sum_k (e_k f_k) x (R_q^(+-) (e_l^(+-) X_l^(+-)))_k, R_q^(+-) the constant
     matrices (j (nu_k +- nu_l))^-q, one matrix product each. B enters V only
     through its columns that reach the tilt rows.
+
+    ``terms`` are the tone coefficients of ``drive`` (:func:`_tone_terms`),
+    ``phasors`` e^{j k w0 t} (N, 2K + 1), when the caller has them already.
     """
-    B, f, nu, affected = _vibration_terms(model, drive)
-    n, nc = len(drive), model.n_core
-    K = f.shape[1] - 1
+    vt, w0 = harmonic_coefficients(model.vibration_tones)
+    blocks = _vibrated_blocks(model)
+    if terms is None:
+        terms = _tone_terms(model, blocks, vt, drive)
+    n, nc, K = len(drive), model.n_core, vt.shape[1] - 1
+    nu = w0 * np.arange(2 * K + 1)
     tone = nu[1:K + 1]
-    ph = np.exp(1j * nu[None, 1:] * t[:, None])                            # e_l, l = 1..2K
-    fp = ph[:, :K, None] * f[:, 1:]                                        # e_k f_k (N, K, 3)
-    Fq = [np.einsum("nki,k->ni", fp, (1.0 / (1j * tone)) ** q) for q in range(1, 5)]
+    if phasors is None:
+        phasors = np.exp(1j * nu[None, :] * t[:, None])
+    ph = phasors[:, 1:].T                                                  # e_l (2K, N), l = 1..2K
+    fpt = ph[:K, :, None] * _tone_forces(drive, vt)[1:]                    # e_k f_k (K, N, 3)
+    Fq = [np.einsum("kni,k->ni", fpt, (1.0 / (1j * tone)) ** q) for q in range(1, 5)]
 
     def pad(x):                   # velocity rows into the core
         out = np.zeros((n, nc) + x.shape[2:], dtype=x.dtype)
@@ -406,15 +446,15 @@ def oscillating_parts(model, drive, t, A) -> tuple[np.ndarray, np.ndarray]:
         Bt = Bbar[:, _ATT][:, :, cols]
         V[:, :, cols] = -neumann(*(_skew(F) @ Bt for F in Fq[1:]), weights=(1, 2, 3))
     # harmonics first, so that each R_q product is one matrix product over (N, 3, m)
-    Xt = np.moveaxis(_tilt_amplitudes(B, nu, A)[:, 1:], 1, 0)             # (2K, N, 3, m)
-    m = Xt.shape[-1]
-    fpt = np.ascontiguousarray(np.moveaxis(fp, 1, 0))                      # (K, N, 3)
+    affected = _affected(model, blocks)
+    m = affected.size
+    Xt = _tilt_amplitudes(terms, A, w0, 2 * K + 1, m)[1:]                 # (2K, N, 3, m)
     S = [np.zeros((n, 3, m), dtype=complex) for _ in range(3)]
     for sign in (1.0, -1.0):
         mu = tone[:, None] + sign * nu[None, 1:]                           # (K, 2K)
         live = mu != 0
         inv = np.where(live, 1.0 / (1j * np.where(live, mu, 1.0)), 0.0)
-        Xp = ph.T[:, :, None, None] * Xt
+        Xp = ph[:, :, None, None] * Xt
         Xp = (Xp if sign > 0 else np.conj(Xp)).reshape(2 * K, -1)
         for q in range(3):
             S[q] += _cross_sum(fpt, (inv ** (q + 1) @ Xp).reshape(K, n, 3, m))
@@ -454,24 +494,35 @@ def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np
     from covins.models.core import core_dynamics
 
     vt, w0 = harmonic_coefficients(model.vibration_tones)
-    layout, nc = model.layout, model.n_core
-    n = t0.size
+    nc, n, K = model.n_core, t0.size, vt.shape[1] - 1
     blocks = _vibrated_blocks(model)
-    affected = np.concatenate([np.arange(layout[b.name].start, layout[b.name].stop) - nc
-                               for b in blocks] + [np.zeros(0, dtype=int)]).astype(int)
-    Z0, Z1 = np.zeros(phi_b.shape), np.zeros(phi_b.shape)
-    Z0[:, :, affected], Z1[:, :, affected] = _end_point_responses(model, blocks, vt, w0,
-                                                                 flight, t0, h)
-    if not model.vibration_core:
-        return phi_a, phi_b + Z1 - phi_a @ Z0
+    affected = _affected(model, blocks)
     points, inverse = _step_end_points(flight, t0, h)
+    Z = np.zeros((points.shape[0], nc, affected.size))      # the sensor columns' y
+    core = model.vibration_core
     Y = np.zeros((points.shape[0], nc, nc))
     WV = np.zeros((points.shape[0],) + phi_b.shape[1:])
-    for p in np.unique(points[:, 0]).astype(int):
-        sel = np.nonzero(points[:, 0] == p)[0]
-        drive = model.drive(flight.sample(points[sel, 1], phase=p))
-        Y[sel], WV[sel] = oscillating_parts(model, drive, points[sel, 1],
-                                            core_dynamics(drive, model.earth, model.baro))
+    for p, sel, t, c, drives in _end_point_groups(model, flight, points):
+        phasors = np.exp(1j * (w0 * np.arange(2 * K + 1))[None, :] * t[:, None])
+        terms = [_tone_terms(model, blocks, vt, d) for d in drives]
+        cores = [core_dynamics(d, model.earth, model.baro) for d in drives]
+        # linear in the coefficients: differences of the sums are the sums of the differences
+        S = _differences(*(_point_sums(model, tm, w0, phasors, affected.size) for tm in terms),
+                         t, c)
+        A, dA, _ = _differences(*cores, t, c)
+        Z[sel] = _slaved_from_sums(A, dA, *S)
+        if not core:
+            continue
+        if np.all(c == t):              # the middle drive is the one at t
+            drive, A, tm = drives[1], cores[1], terms[1]
+        else:
+            drive = model.drive(flight.sample(t, phase=p))
+            A, tm = core_dynamics(drive, model.earth, model.baro), None
+        Y[sel], WV[sel] = oscillating_parts(model, drive, t, A, tm, phasors)
+    Z0, Z1 = np.zeros(phi_b.shape), np.zeros(phi_b.shape)
+    Z0[:, :, affected], Z1[:, :, affected] = Z[inverse[:n]], Z[inverse[n:]]
+    if not core:
+        return phi_a, phi_b + Z1 - phi_a @ Z0
     Z0 += WV[inverse[:n]]
     Z1 += WV[inverse[n:]]
     eye = np.eye(nc)
