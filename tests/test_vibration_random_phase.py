@@ -10,8 +10,8 @@ alpha_p = 2 pi p z / N is exact for every monomial with m.z != 0 mod N, so its
 average over N fixed-phase runs *is* the expectation over independent uniform
 phases, by a route that shares nothing with covins.vibration.random_phase. The
 fixed-phase runs leave out the vibration in the core's f^n x tilt coupling
-(``core=False``), which random phases do not carry (docs/vibration.md
-measures that gap against the phase-averaged brute force).
+(``core=False``), and so do the random-phase models here; its sculling drift
+under random phases is tested in tests/test_vibration_sculling.py.
 """
 
 from __future__ import annotations
@@ -89,8 +89,9 @@ def test_uniform_phases_equal_the_lattice_average_of_fixed_phases(at_rest):
     N, z = _korobov_lattice(6)
     phase_sets = [(2 * math.pi * p * z / N % (2 * math.pi)).reshape(3, 2) for p in range(N)]
     reference = _phase_average(base, flight, env, phase_sets)
-    exact = _sigmas(with_vibration(base, env, "uniform"), flight)
-    drift_only = _sigmas(with_vibration(base, env, "uniform", oscillatory=False), flight)
+    exact = _sigmas(with_vibration(base, env, "uniform", core=False), flight)
+    drift_only = _sigmas(with_vibration(base, env, "uniform", oscillatory=False, core=False),
+                         flight)
     assert np.max(np.abs(exact / reference - 1)) < 1e-12
     assert np.max(np.abs(drift_only / reference - 1)) > 1e-8       # measured 7e-8
 
@@ -110,7 +111,7 @@ def test_coherent_axes_equal_the_average_over_the_common_phases(at_rest):
     phase_sets = [theta[:, None] + np.array([p1, p2])[None, :]
                   for p1, p2 in itertools.product(grid, grid)]
     reference = _phase_average(base, flight, env, phase_sets)
-    exact = _sigmas(with_vibration(base, env, "uniform"), flight)
+    exact = _sigmas(with_vibration(base, env, "uniform", core=False), flight)
     assert np.max(np.abs(exact / reference - 1)) < 1e-12
 
 
@@ -118,7 +119,7 @@ def test_budget_of_the_oscillatory_terms_adds_up_to_the_total(at_rest):
     """Each coefficient's share of the oscillatory covariance goes to its own
     source: the per-source core variances and cov(lat, lon) sum to the totals."""
     flight, base = at_rest
-    result = propagate(with_vibration(base, _two_tones(), "uniform"), flight, TIMES)
+    result = propagate(with_vibration(base, _two_tones(), "uniform", core=False), flight, TIMES)
     total = np.diagonal(result.core_cov, axis1=1, axis2=2)
     np.testing.assert_allclose(result.source_core_var.sum(axis=1), total, rtol=1e-12)
     np.testing.assert_allclose(result.source_latlon.sum(axis=1), result.core_cov[:, 1, 0],
@@ -130,7 +131,7 @@ def test_compiled_response_recursion_equals_its_python_loop(at_rest):
     flight, base = at_rest
     from covins.vibration.random_phase import random_phase_terms, weight_matrices
 
-    model = with_vibration(base, _two_tones(), "uniform")
+    model = with_vibration(base, _two_tones(), "uniform", core=False)
     terms = random_phase_terms(model)
     rng = np.random.default_rng(1)
     T, nc, M = 6, model.n_core, terms.n_columns
@@ -190,7 +191,7 @@ def test_uniform_phases_in_a_turn_equal_the_phase_average_of_fixed_phases():
                                "fixed", core=False)
         acc = acc + propagate(fixed, flight, times, max_angle=0.01, budget=False).core_cov
     reference = np.sqrt(np.diagonal(acc / 27, axis1=1, axis2=2))
-    P = propagate(with_vibration(base, env, "uniform"), flight, times, max_angle=0.01,
+    P = propagate(with_vibration(base, env, "uniform", core=False), flight, times, max_angle=0.01,
                   budget=False).core_cov
     exact = np.sqrt(np.diagonal(P, axis1=1, axis2=2))
     assert np.max(np.abs(exact / reference - 1)) < 1e-10
@@ -213,9 +214,10 @@ def test_uniform_phases_in_a_turn_match_the_phase_averaged_bruteforce():
     outputs, base, flight, env = _turn_with_one_tone()
     times = np.arange(1.0, 5.5, 1.0)
     reference = phase_averaged_bruteforce(base, flight, times, env, points=3, per_period=800)
-    ours = propagate(with_vibration(base, env, "uniform"), flight, times, max_angle=0.01,
+    ours = propagate(with_vibration(base, env, "uniform", core=False), flight, times, max_angle=0.01,
                      budget=False)
-    drift = propagate(with_vibration(base, env, "uniform", oscillatory=False), flight, times,
+    drift = propagate(with_vibration(base, env, "uniform", oscillatory=False, core=False),
+                      flight, times,
                       max_angle=0.01, budget=False)
     assert max(worst_relative(outputs, ours, reference).values()) < 1e-6
     assert max(worst_relative(outputs, drift, reference).values()) > 0.1

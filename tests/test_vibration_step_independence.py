@@ -54,17 +54,21 @@ def test_one_and_ten_second_steps_agree_at_rest(phases):
     assert max(rel.values()) < 1e-10, rel
 
 
-@pytest.mark.parametrize("phases", ["uniform", "diffusing"])
-def test_one_and_ten_second_steps_agree_through_takeoff_climb_and_turn(phases):
-    """c130a-vibration sources on the departure: within 1e-5, and the 10 s
-    difference is 2^4 = 16 times the 5 s one (Magnus fourth order) within 20 %."""
+@pytest.mark.parametrize("phases, coarse", [("uniform", 10.0), ("diffusing", 6.0)])
+def test_one_and_ten_second_steps_agree_through_takeoff_climb_and_turn(phases, coarse):
+    """c130a-vibration sources on the departure: within 1e-5, and the coarse
+    difference is 2^4 = 16 times the one at half the step (Magnus fourth
+    order) within 20 %. Diffusing phases cap the step at 6.6 s (their
+    sculling states of the triple products decorrelate in 26 s,
+    covins.vibration.sculling), so there the steps are 6 and 3 s, with
+    outputs every 12 s."""
     study = load_study("c130a-vibration", [f'vibration.phases="{phases}"'])
-    flight, times = departure(), np.arange(10.0, 301.0, 10.0)
-    ten = relative_differences(study, flight, times, 10.0)
-    five = relative_differences(study, flight, times, 5.0)
-    assert max(ten.values()) < 1e-5, ten
-    worst = max(ten, key=ten.get)
-    assert 16 / 1.2 < ten[worst] / five[worst] < 16 * 1.2, (ten[worst], five[worst])
+    flight, times = departure(), np.arange(2 * coarse, 301.0, 2 * coarse)
+    big = relative_differences(study, flight, times, coarse)
+    half = relative_differences(study, flight, times, coarse / 2)
+    assert max(big.values()) < 1e-5, big
+    worst = max(big, key=big.get)
+    assert 16 / 1.2 < big[worst] / half[worst] < 16 * 1.2, (big[worst], half[worst])
 
 
 def test_fixed_phases_one_and_ten_second_steps_agree_on_the_departure():

@@ -267,6 +267,14 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             s1, s2 = sculling_couplings(model, (d1, d2), (m1.core, m2.core),
                                         (GAUSS2[1] - GAUSS2[0]) * h)
             m1, m2 = replace(m1, coupling=m1.coupling + s1), replace(m2, coupling=m2.coupling + s2)
+        if model.vibration_sculling is not None and model.vibration_random is not None:
+            # random phases: the mean sculling drift and the sculling states
+            from covins.vibration.sculling import mean_sculling_couplings, sculling_columns
+
+            s1, s2 = mean_sculling_couplings(model, (d1, d2), (m1.core, m2.core),
+                                             (GAUSS2[1] - GAUSS2[0]) * h)
+            m1 = replace(m1, coupling=m1.coupling + s1 + sculling_columns(model, d1))
+            m2 = replace(m2, coupling=m2.coupling + s2 + sculling_columns(model, d2))
         ops = structured_step(h, m1.core, m2.core, m1.coupling, m2.coupling, m1.decay,
                               m2.decay, m1.noise[:, nc:], m2.noise[:, nc:], noise_states,
                               white=white_states)

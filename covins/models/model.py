@@ -129,6 +129,10 @@ class ErrorModel:
     vibration_random : ToneEnvironment or None
         With random (uniform or diffusing) phases, the tones whose oscillatory
         terms the propagator adds in expectation (covins.vibration.random_phase).
+    vibration_sculling : ScullingTerms or None
+        With random phases, the velocity-row columns of the sculling drift
+        (its fluctuation as states, covins.vibration.sculling), added by the
+        propagator.
     alignment : Alignment
     groups_order : tuple of str
         Source groups in the order reports show them.
@@ -150,6 +154,7 @@ class ErrorModel:
     vibration_tones: object = field(default=None, compare=False)
     vibration_random: object = field(default=None, compare=False)
     vibration_core: bool = field(default=True, compare=False)
+    vibration_sculling: object = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if self.sensor_axes not in SENSOR_AXES:

@@ -125,9 +125,17 @@ def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "unifo
         (:mod:`covins.vibration.random_phase`); False keeps the rectified
         drift alone (the seed's model).
     core : bool
-        With fixed phases, also carry the vibration in the core's f^n x tilt
-        coupling (:func:`covins.vibration.oscillatory.fixed_phase_step`).
+        Also carry the vibration in the core's f^n x tilt coupling: with fixed
+        phases every term (:func:`covins.vibration.oscillatory.fixed_phase_step`),
+        with random phases (and ``oscillatory``) the sculling drift's mean and
+        fluctuation (:mod:`covins.vibration.sculling`).
     """
+    # a model that already has vibration gets this environment instead
+    model = dataclasses.replace(
+        model, blocks=tuple(b for b in model.blocks
+                            if b.name not in ("vibration", "vibration_sculling")),
+        vibration_dc=(0.0, 0.0, 0.0), vibration_tones=None, vibration_random=None,
+        vibration_sculling=None)
     if env.axes != model.sensor_axes:
         raise InputError(f"the environment's axes ({env.axes}) differ from the model's sensor "
                          f"axes ({model.sensor_axes})", key="axes")
@@ -159,9 +167,14 @@ def with_vibration(model: ErrorModel, env: ToneEnvironment, phases: str = "unifo
                    time_constant=tau)
         for k, axis in enumerate("xyz"))
     block = Block(BLOCK_TYPES["vibration"], "vibration", "vibration", states)
-    return dataclasses.replace(model, blocks=model.blocks + (block,),
-                               vibration_dc=tuple(float(x) for x in rbar),
-                               vibration_random=env if oscillatory else None)
+    out = dataclasses.replace(model, blocks=model.blocks + (block,),
+                              vibration_dc=tuple(float(x) for x in rbar),
+                              vibration_random=env if oscillatory else None)
+    if oscillatory and core:      # the sculling drift's fluctuation (covins.vibration.sculling)
+        from covins.vibration.sculling import with_sculling
+
+        out = with_sculling(out, env, phases, diffusion_rate)
+    return out
 
 
 def drift_deg_per_hour(model: ErrorModel) -> dict[str, float]:

@@ -1,0 +1,211 @@
+"""The sculling drift under random phases (covins.vibration.sculling).
+
+Reference: with fixed phases the propagator carries the vibration in the
+core's f^n x tilt coupling exactly (tests/test_vibration_bruteforce.py),
+through a slow system with the sculling drift in its coupling and the
+non-accumulating oscillations Y, W, V on top (covins.vibration.oscillatory).
+With the latter switched off, the fixed-phase covariance P(alpha) is a
+trigonometric polynomial of degree <= 2 in each phase (the sculling drift is
+linear in e^{j (alpha_b - alpha_c)}, the sensor columns' oscillation in
+e^{j alpha_a}), so its average over a 3-point grid per phase is exactly the
+expectation over independent uniform phases: a route that shares nothing
+with the phase-moment algebra of covins.vibration.sculling. What Y, W, V add
+under random phases is not carried (docs/vibration.md measures it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import covins.vibration.oscillatory as oscillatory
+from covins.covariance.propagate import propagate
+from covins.study import load_study
+from covins.vibration import with_vibration
+from covins.vibration.environment import ToneEnvironment
+from covins.vibration.rectification import mean_square_products, mean_products
+from covins.vibration.sculling import phase_moment, sculling_states, sculling_variables
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_vibration_bruteforce import one_tone_environment, turn_case  # noqa: E402
+
+
+def _bare(model):
+    return dataclasses.replace(model, blocks=tuple(b for b in model.blocks
+                                                   if not b.name.startswith("vibration")),
+                               vibration_dc=(0.0, 0.0, 0.0), vibration_random=None,
+                               vibration_tones=None, vibration_sculling=None)
+
+
+@pytest.fixture
+def slow_part_only(monkeypatch):
+    """Fixed phases with the sculling drift but without Y, W, V."""
+    parts = oscillatory.oscillating_parts
+    monkeypatch.setattr(oscillatory, "oscillating_parts",
+                        lambda *a: tuple(np.zeros_like(x) for x in parts(*a)))
+
+
+def _grid_average(base, flight, env, times, phase_sets, **kw):
+    acc = 0.0
+    for phases in phase_sets:
+        fixed = with_vibration(base, dataclasses.replace(env, phase=phases), "fixed")
+        acc = acc + propagate(fixed, flight, times, budget=False, **kw).core_cov
+    return np.sqrt(np.diagonal(acc / len(phase_sets), axis1=1, axis2=2))
+
+
+def _sigmas(model, flight, times, **kw):
+    P = propagate(model, flight, times, budget=False, **kw).core_cov
+    return np.sqrt(np.diagonal(P, axis1=1, axis2=2))
+
+
+def _cube(points: int = 3):
+    grid = 0.1 + 2 * math.pi * np.arange(points) / points
+    return [np.array(p)[:, None] for p in itertools.product(grid, repeat=3)]
+
+
+def test_sculling_with_uniform_phases_equals_the_phase_average_at_rest(slow_part_only):
+    """vibration-15min, one tone per axis: the sculling states and the mean
+    sculling equal the exact 27-point average of fixed-phase runs on every
+    core sigma at 5, 20 and 60 s to 5e-11 (measured 9.5e-12, the altitude at
+    5 s, where the sculling fluctuation's second-order terms, a relative
+    |A| / nu, are not carried; 4e-13 elsewhere); without them (core=False)
+    the difference is 2.2e-6."""
+    study = load_study("vibration-15min")
+    base, flight = _bare(study.model), study.flight
+    env = dataclasses.replace(one_tone_environment(), phase=None)
+    times = np.array([5.0, 20.0, 60.0])
+    reference = _grid_average(base, flight, env, times, _cube())
+    ours = _sigmas(with_vibration(base, env, "uniform"), flight, times)
+    without = _sigmas(with_vibration(base, env, "uniform", core=False), flight, times)
+    assert np.max(np.abs(ours / reference - 1)) < 5e-11
+    assert np.max(np.abs(without / reference - 1)) > 1e-6
+
+
+def test_sculling_with_uniform_phases_equals_the_phase_average_in_a_turn(slow_part_only):
+    """The C-130A's turn to 180 (roll-in and 0.5 g), c130a-vibration sources,
+    one tone per axis, max_angle 0.01 rad: within 3e-7 at 2, 8 and 20 s
+    (measured 1.6e-7, the east velocity at 2 s: the slope correction of the
+    fluctuation, rate / nu ~ 3e-4 of it, is not carried); without the
+    sculling 6e-6."""
+    _, model, flight = turn_case(False)
+    base = _bare(model)
+    env = dataclasses.replace(one_tone_environment(), phase=None)
+    times = np.array([2.0, 8.0, 20.0])
+    reference = _grid_average(base, flight, env, times, _cube(), max_angle=0.01)
+    ours = _sigmas(with_vibration(base, env, "uniform"), flight, times, max_angle=0.01)
+    without = _sigmas(with_vibration(base, env, "uniform", core=False), flight, times,
+                      max_angle=0.01)
+    assert np.max(np.abs(ours / reference - 1)) < 3e-7
+    assert np.max(np.abs(without / reference - 1)) > 1e-6
+
+
+def test_coherent_axes_give_the_mean_sculling_of_the_common_phase_average(slow_part_only):
+    """Fully coherent axes, one tone (relative phases 0.4, 1.1, 0.7 rad):
+    alpha_a = phi + theta_a, so the expectation is the average over the common
+    phase phi (5 points, exact for degree <= 4). The sculling then has a mean
+    (E[e^{j (alpha_b - alpha_c)}] = e^{j (theta_b - theta_c)}), carried as a
+    coupling of the g^2 coefficients (mean_sculling_couplings): within 1e-10
+    at 5, 20 and 60 s (measured 1.3e-15; 2.4e-3 without the sculling)."""
+    study = load_study("vibration-15min")
+    base, flight = _bare(study.model), study.flight
+    theta = np.array([1.1, 0.4, 0.0])
+    env = dataclasses.replace(one_tone_environment(), phase=None, coherence=(1.0, 1.0, 1.0),
+                              relative_phase=(theta[1] - theta[2], theta[0] - theta[2],
+                                              theta[0] - theta[1]))
+    times = np.array([5.0, 20.0, 60.0])
+    phase_sets = [(theta + phi)[:, None] for phi in 0.1 + 2 * math.pi * np.arange(5) / 5]
+    reference = _grid_average(base, flight, env, times, phase_sets)
+    model = with_vibration(base, env, "uniform")
+    assert np.max(np.abs(_sigmas(model, flight, times) / reference - 1)) < 1e-10
+
+
+@pytest.mark.parametrize("coherence, phase", [((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+                                              ((0.6, 0.3, 0.5), (0.2, 0.9, 0.7))])
+def test_phase_moments_give_the_closed_form_rectified_variance(coherence, phase):
+    """The rectified drift's variance from the phase-moment algebra equals
+    the closed form of covins.vibration.rectification.mean_square_products
+    (E[r^2] - rbar^2, wrapped-normal phase differences) to 1e-12, for
+    independent and for partly coherent axes (the relative phases close:
+    0.9 = 0.7 + 0.2)."""
+    study = load_study("vibration-15min")
+    c130 = study.model.vibration_random
+    env = dataclasses.replace(c130, coherence=coherence, relative_phase=phase)
+    model = with_vibration(_bare(study.model), env, "uniform")
+    _, _, rect = sculling_states(model, env, "uniform", None)
+    closed = np.sqrt(mean_square_products(env) - mean_products(env) ** 2)
+    for k, axis in enumerate("xyz"):
+        sigma_d = model.layout.state(f"gyro_g2.{axis}").sigma0
+        assert rect[axis] == pytest.approx(sigma_d * closed[k], rel=1e-12)
+
+
+def test_diffusing_groups_decorrelate_as_a_monte_carlo_of_the_phase_walks():
+    """Diffusing phases: the sculling variables of one gyro, split by |n|^2
+    into groups decorrelating with time constants 4 / (|n|^2 s2), predict
+    E[xi(0) xi(T)] = sum_g Sigma_g e^{-T / tau_g}; a Monte Carlo of 200,000
+    phase random walks (each phase Brownian at s2 / 2) agrees within 4
+    standard errors at T = 30 s, for every variable of two tones (51 and
+    102 Hz, where the triple products of |n|^2 = 3 and 5 appear)."""
+    c130 = load_study("vibration-15min").model.vibration_random
+    env = ToneEnvironment("two", c130.frequency[:2], c130.amplitude[:, :2], axes=c130.axes)
+    model = with_vibration(_bare(load_study("vibration-15min").model), env, "uniform")
+    items = sculling_variables(model, env)["gyro_g2.y"]
+    s2, T = 0.03, 30.0
+    predicted = []
+    for _, poly in items:
+        acc = 0.0
+        for n, c in poly.items():
+            acc += abs(c) ** 2 * math.exp(-sum(x * x for x in n) * s2 * T / 4)
+        predicted.append(acc)           # E[xi(0) xi(T)] = sum_n |c_n|^2 e^{-|n|^2 s2 T / 4}
+    rng = np.random.default_rng(7)
+    draws = 200_000
+    a0 = rng.uniform(0, 2 * math.pi, (draws, 6))
+    aT = a0 + rng.normal(0.0, math.sqrt(s2 / 2 * T), (draws, 6))
+    for (label, poly), expect in zip(items, predicted):
+        if not poly:
+            continue
+        keys = np.array(list(poly), dtype=float)
+        coef = np.array(list(poly.values()))
+        x0 = (np.exp(1j * a0 @ keys.T) @ coef).real
+        xT = (np.exp(1j * aT @ keys.T) @ coef).real
+        prod = x0 * xT
+        assert abs(prod.mean() - expect) < 4 * prod.std() / math.sqrt(draws) + 1e-30, label
+    # the groups are those of the monomials, and the diffusing model's states
+    # decorrelate with their time constants
+    groups = {sum(x * x for x in n) for _, p in items for n, c in p.items() if c != 0}
+    assert groups == {2, 3, 5}
+    diffusing = with_vibration(_bare(load_study("vibration-15min").model), env, "diffusing", s2)
+    taus = {round(s.time_constant, 9) for s in diffusing.layout.states
+            if s.name.startswith("vibration_sculling.gyro_g2_y")}
+    assert taus == {round(4 / (g * s2), 9) for g in groups}
+
+
+def test_sculling_states_are_vibration_sources_that_add_up_to_the_total():
+    """c130a-vibration's first 300 s with uniform phases: the sculling states
+    are budget sources of the vibration group, and the budget sums to the
+    total core variance to 1e-10."""
+    study = load_study("c130a-vibration")
+    times = np.arange(30.0, 301.0, 30.0)
+    result = propagate(study.model, study.flight, times)
+    names = [s.name for s in result.sources]
+    assert any(n.startswith("vibration_sculling.") for n in names)
+    assert {s.group for s in result.sources if s.name.startswith("vibration_sculling.")} \
+        == {"vibration"}
+    total = np.diagonal(result.core_cov, axis1=1, axis2=2)
+    np.testing.assert_allclose(result.source_core_var.sum(axis=1), total, rtol=1e-10)
+
+
+def test_independent_phases_have_no_first_order_sculling_mean():
+    """E[e^{j n.alpha}] = [n = 0] for independent phases, and the moment of
+    a coherent pair is gamma e^{j theta} (n = (1, -1) on the pair)."""
+    env = dataclasses.replace(one_tone_environment(), phase=None)
+    n = np.zeros((2, 3), dtype=int)
+    n[1, 0], n[1, 2] = 1, -1
+    assert np.allclose(phase_moment(env, n), [1.0, 0.0])
+    coherent = dataclasses.replace(env, coherence=(0.0, 0.7, 0.0), relative_phase=(0.0, 0.3, 0.0))
+    assert phase_moment(coherent, n)[1] == pytest.approx(0.7 * np.exp(0.3j), rel=1e-12)
