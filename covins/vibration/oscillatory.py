@@ -62,16 +62,15 @@ def harmonic_coefficients(env) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _product_coefficients(vt: np.ndarray, fbar: np.ndarray, a: int, b: int) -> np.ndarray:
-    """P_k (N, 2K + 1) of (fbar_a + v_a)(fbar_b + v_b) at k = 0..2K (k = 0 left out)."""
+    """P_k (N, 2K + 1) of (fbar_a + v_a)(fbar_b + v_b) at k = 0..2K (k = 0 left out).
+
+    The vibration x vibration part, the same at all times, is a convolution
+    (l + m = k) and a correlation (|l - m| = k): with c_d = sum_m v~_a,m+d conj(v~_bm),
+    sum_{l-m=k} v~_al conj(v~_bm) = c_k and sum_{m-l=k} conj(v~_al) v~_bm = conj(c_-k)."""
     K = vt.shape[1] - 1
-    vv = np.zeros(2 * K + 1, dtype=complex)      # vibration x vibration: the same at all times
-    for l in range(1, K + 1):
-        for m in range(1, K + 1):
-            vv[l + m] += vt[a, l] * vt[b, m]
-            if l > m:
-                vv[l - m] += vt[a, l] * np.conj(vt[b, m])
-            elif m > l:
-                vv[m - l] += np.conj(vt[a, l]) * vt[b, m]
+    vv = np.convolve(vt[a], vt[b])                         # l + m = k, k = 0..2K
+    c = np.correlate(vt[a], vt[b], "full")                 # c_d at d + K, d = -K..K
+    vv[1:K + 1] += c[K + 1:] + np.conj(c[K - 1::-1])
     out = np.broadcast_to(vv, (fbar.shape[0], 2 * K + 1)).copy()
     out[:, :K + 1] += fbar[:, a, None] * vt[b][None, :] + vt[a][None, :] * fbar[:, b, None]
     out[:, 0] = 0.0
@@ -303,7 +302,9 @@ def _affected(model, blocks) -> np.ndarray:
 
 def _tone_forces(drive, vt) -> np.ndarray:
     """f_k = C_s^n v~_k at the tones, harmonic first (K + 1, N, 3) complex."""
-    return np.einsum("nij,jk->kni", drive.c_sn, vt)
+    n = len(drive)
+    f = drive.c_sn.reshape(3 * n, 3) @ vt                                  # (3 N, K + 1)
+    return f.T.reshape(-1, n, 3)
 
 
 def _skew(v):
@@ -331,7 +332,7 @@ def _tilt_columns(terms, H: int, n: int, m: int) -> np.ndarray:
     return out
 
 
-def _tilt_amplitudes(terms, A, w0, H: int, m: int) -> np.ndarray:
+def _tilt_amplitudes(terms, A, w0, H: int, m: int, phasors=None) -> np.ndarray:
     """X_k = L_k^{-1} b_k on the tilt rows, harmonic first (H, N, 3, m)
     (X_0 = 0), two Neumann terms: b_k / (j nu_k) + A b_k / (j nu_k)^2, b_k on
     its block's rows. The second matters where the first cancels in the
@@ -340,11 +341,15 @@ def _tilt_amplitudes(terms, A, w0, H: int, m: int) -> np.ndarray:
 
     With b_k = sum_r a_kr u_r (:func:`_tone_terms`) both are sums over the
     basis vectors, X_k = sum_r a_kr / (j nu_k) (u_r + (A u_r) / (j nu_k)),
-    u_r on the tilt rows only for the gyro blocks."""
+    u_r on the tilt rows only for the gyro blocks. With ``phasors``
+    (e^{j k w0 t}, (N, >= H)) the result is e^{j nu_k t} X_k (on the amplitudes:
+    R numbers per column instead of three rows)."""
     X = np.zeros((H, A.shape[0], 3, m), dtype=complex)
     for k, basis, amp, row0, cols in terms:
         jn = (1j * w0 * k)[:, None, None, None]
         a = np.moveaxis(amp, 1, 0) / jn                                    # (M, N | 1, R, nb)
+        if phasors is not None:
+            a = a * phasors.T[k][:, :, None, None]
         Au = A[:, None, _ATT, row0:row0 + 3] @ basis                     # (N, R, 3, nb)
         x = _combine(Au, a / jn)
         if row0 == 6:                   # gyro blocks: b_k on the tilt rows
@@ -383,10 +388,11 @@ def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray
 
 
 def _cross_sum(f, U):
-    """sum_k f_k x U_k, f (K, N, 3), U (K, N, 3, m) complex: (N, 3, m)."""
-    out = np.empty(U.shape[1:], dtype=complex)
+    """sum_k f_k x U_k, f (..., K, N, 3), U (..., K, N, 3, m) complex: (..., N, 3, m)."""
+    out = np.empty(U.shape[:-4] + U.shape[-3:], dtype=complex)
     for i, (a, b) in enumerate(((1, 2), (2, 0), (0, 1))):
-        out[:, i] = (f[..., a, None] * U[:, :, b] - f[..., b, None] * U[:, :, a]).sum(axis=0)
+        out[..., i, :] = (f[..., a, None] * U[..., b, :]
+                          - f[..., b, None] * U[..., a, :]).sum(axis=-3)
     return out
 
 
@@ -430,8 +436,9 @@ def oscillating_parts(model, drive, t, A, terms=None,
         out[:, _VEL] = x
         return out
 
+    a1, a2 = np.ascontiguousarray(A[:, :, _VEL]), np.ascontiguousarray((A @ A)[:, :, _VEL])
+
     def neumann(x0, x1, x2, weights=(1, 1, 1)):   # 2 Re [x0 + A x1 + A^2 x2] (x on velocity rows)
-        a1, a2 = np.ascontiguousarray(A[:, :, _VEL]), np.ascontiguousarray((A @ A)[:, :, _VEL])
         out = weights[0] * pad(x0)
         out += weights[1] * (a1 @ x1.real + 1j * (a1 @ x1.imag))
         out += weights[2] * (a2 @ x2.real + 1j * (a2 @ x2.imag))
@@ -445,19 +452,17 @@ def oscillating_parts(model, drive, t, A, terms=None,
     if cols.size:
         Bt = Bbar[:, _ATT][:, :, cols]
         V[:, :, cols] = -neumann(*(_skew(F) @ Bt for F in Fq[1:]), weights=(1, 2, 3))
-    # harmonics first, so that each R_q product is one matrix product over (N, 3, m)
+    # harmonics first, X^(+) and X^(-) stacked, the R_q stacked: all of W's pair
+    # sums as one matrix product over (N, 3, m)
     affected = _affected(model, blocks)
     m = affected.size
-    Xt = _tilt_amplitudes(terms, A, w0, 2 * K + 1, m)[1:]                 # (2K, N, 3, m)
-    S = [np.zeros((n, 3, m), dtype=complex) for _ in range(3)]
-    for sign in (1.0, -1.0):
-        mu = tone[:, None] + sign * nu[None, 1:]                           # (K, 2K)
-        live = mu != 0
-        inv = np.where(live, 1.0 / (1j * np.where(live, mu, 1.0)), 0.0)
-        Xp = ph[:, :, None, None] * Xt
-        Xp = (Xp if sign > 0 else np.conj(Xp)).reshape(2 * K, -1)
-        for q in range(3):
-            S[q] += _cross_sum(fpt, (inv ** (q + 1) @ Xp).reshape(K, n, 3, m))
+    Xp = _tilt_amplitudes(terms, A, w0, 2 * K + 1, m, phasors)[1:]         # e_l X_l (2K, N, 3, m)
+    Xp = np.concatenate([Xp, np.conj(Xp)]).reshape(4 * K, -1)
+    mu = tone[:, None] + np.concatenate([nu[1:], -nu[1:]])[None, :]        # (K, 4K)
+    live = mu != 0
+    inv = np.where(live, 1.0 / (1j * np.where(live, mu, 1.0)), 0.0)
+    R = np.concatenate([inv ** q for q in (1, 2, 3)])                      # (3K, 4K)
+    S = _cross_sum(fpt, (R @ Xp).reshape(3, K, n, 3, m))                   # (3, N, 3, m)
     V[:, :, affected] += neumann(*S)
     return Y, V
 
