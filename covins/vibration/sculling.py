@@ -409,6 +409,8 @@ def mean_sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.nd
     from covins.vibration.oscillatory import sculling_couplings
 
     env = model.vibration_random
+    if not np.any(np.asarray(env.coherence) > 0):
+        return _independent_mean_sculling(model, drives, cores, dt)
     A, K = env.amplitude, env.amplitude.shape[1]
     M = np.zeros((K, 3, 3), dtype=complex)
     for k in range(K):
@@ -433,4 +435,37 @@ def mean_sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.nd
             s1, s2 = sculling_couplings(dataclasses.replace(model, vibration_tones=one),
                                         drives, cores, dt)
             out = [out[0] + weight * s1, out[1] + weight * s2]
+    return out[0], out[1]
+
+
+def _independent_mean_sculling(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`mean_sculling_couplings` for independent axes, in closed form.
+
+    With v~ = (A_bk / 2) e_b on one axis, B_k = (A_bk / 2) B_b (B_b the real
+    column per unit vibration along b, the same at every tone) and the
+    first term of X_k imaginary, 2 Re [conj(f_k) x X_k] is
+    -2 (A_bk / 2)^2 [C_s^n e_b x] (A B_b - B_b')_tilt / nu_k^2, so
+
+        mean = -2 sum_b w_b [C_s^n e_b x] (A B_b - B_b')_tilt,   w_b = sum_k A_bk^2 / (4 nu_k^2),
+
+    with A the core's tilt rows and B_b' the slope between the Gauss points:
+    one evaluation of the unit columns instead of one sculling per axis and tone.
+    """
+    from covins.vibration.oscillatory import _skew
+    from covins.vibration.random_phase import forcing_columns, random_phase_terms
+
+    env, nc = model.vibration_random, model.n_core
+    terms = random_phase_terms(model)
+    out = [np.zeros((len(d), nc, model.layout.size - nc)) for d in drives]
+    if terms is None:
+        return out[0], out[1]
+    m = terms.affected.size
+    w = (env.amplitude**2 / (4 * (2 * np.pi * np.asarray(env.frequency)) ** 2)).sum(axis=1)
+    B = [forcing_columns(model, terms, d)[:, :, :3 * m].reshape(len(d), nc, 3, m)
+         for d in drives]
+    slope = (B[1] - B[0])[:, 6:9] / dt[:, None, None, None]                 # (N, 3, 3, m)
+    for o, d, A, Bb in zip(out, drives, cores, B):
+        X = np.einsum("nij,njam->niam", A[:, 6:9, 3:9], Bb[:, 3:9]) - slope  # (N, 3, axis, m)
+        skew = _skew(np.moveaxis(d.c_sn, 2, 1))                               # [C e_b x] (N, b, 3, 3)
+        o[:, 3:6, terms.affected] = -2 * np.einsum("b,nbij,njbm->nim", w, skew, X)
     return out[0], out[1]
