@@ -51,11 +51,12 @@ are stepped at the same steps as everything else, in the end-point form of
 diffusing phases the same expression is used: the phase wander over the
 response time 1 / nu of a tone changes it by a relative O(s2 / nu) (1e-4 for
 the seed's wander at 51 Hz) of a term that is itself ~1e-4 of the vibration
-error. Not carried: the vibration in the core's f^n x tilt coupling (with
-fixed phases, :func:`covins.vibration.oscillatory.fixed_phase_step`); with
-independent random phases its sculling drift has zero mean and it adds only
-in variance, measured in docs/vibration.md (1.5e-5 of the position sigmas
-after 1 s, 3e-8 after 60 s, at rest).
+error. The vibration in the core's f^n x tilt coupling: its sculling drift
+(zero frequency, so it does not average out) is carried by
+:mod:`covins.vibration.sculling`; its non-accumulating oscillations (Y, W, V
+of :func:`covins.vibration.oscillatory.fixed_phase_step`) are not, measured
+in docs/vibration.md (8.5e-6 of the position sigmas after 1 s, 1.6e-8 after
+60 s, at rest).
 """
 
 from __future__ import annotations
