@@ -318,44 +318,40 @@ def _skew(v):
 _ATT, _VEL = slice(6, 9), slice(3, 6)
 
 
-def _harmonics(k):
-    """The harmonics k (increasing) as a slice where they are consecutive."""
-    return slice(int(k[0]), int(k[-1]) + 1) if np.all(np.diff(k) == 1) else k
+def _tilt_terms(terms, A, w0):
+    """X_k = L_k^{-1} b_k on the tilt rows, two Neumann terms:
+    b_k / (j nu_k) + A b_k / (j nu_k)^2, b_k on its block's rows. The second
+    matters where the first cancels in the sculling (a tone against itself: the
+    constant part of conj(A_k) B_k / (j nu) is then zero); the third is a
+    further |A| / nu ~ 1e-7 smaller.
 
-
-def _tilt_columns(terms, H: int, n: int, m: int) -> np.ndarray:
-    """b_k on the tilt rows (gyro blocks), harmonic first (H, N, 3, m) complex."""
-    out = np.zeros((H, n, 3, m), dtype=complex)
+    With b_k = sum_r a_kr u_r (:func:`_tone_terms`) it is a sum over the
+    basis vectors, X_k = sum_r a_kr / (j nu_k) (u_r + (A u_r) / (j nu_k)), u_r
+    itself on the tilt rows only for the gyro blocks. Per block: harmonics k,
+    the amplitudes harmonic first (M, N | 1, R, nb), u_r on the tilt rows
+    (None for the accelerometers), A u_r there, and the columns."""
+    out = []
     for k, basis, amp, row0, cols in terms:
-        if row0 == 6:
-            out[_harmonics(k), :, :, cols] = _combine(basis, np.moveaxis(amp, 1, 0))
+        Au = A[:, None, _ATT, row0:row0 + 3] @ basis                      # (N, R, 3, nb)
+        out.append((k, np.moveaxis(amp, 1, 0), basis if row0 == 6 else None, Au, cols))
     return out
 
 
-def _tilt_amplitudes(terms, A, w0, H: int, m: int, phasors=None) -> np.ndarray:
-    """X_k = L_k^{-1} b_k on the tilt rows, harmonic first (H, N, 3, m)
-    (X_0 = 0), two Neumann terms: b_k / (j nu_k) + A b_k / (j nu_k)^2, b_k on
-    its block's rows. The second matters where the first cancels in the
-    sculling (a tone against itself: the constant part of conj(A_k) B_k / (j nu)
-    is then zero); the third is a further |A| / nu ~ 1e-7 smaller.
+def _force_sums(f, k, amp, weights):
+    """sum_k w_k a_kr f_k (N, R, 3, nb): ``f`` (..., N, 3) at the harmonics k
+    (leading axis), ``amp`` a_kr (M, N | 1, R, nb), ``weights`` w_k (M,)."""
+    a = np.broadcast_to(amp * weights[:, None, None, None], (k.size, f.shape[-2]) + amp.shape[2:])
+    return np.einsum("kni,knrj->nrij", f[k], a, optimize=True)
 
-    With b_k = sum_r a_kr u_r (:func:`_tone_terms`) both are sums over the
-    basis vectors, X_k = sum_r a_kr / (j nu_k) (u_r + (A u_r) / (j nu_k)),
-    u_r on the tilt rows only for the gyro blocks. With ``phasors``
-    (e^{j k w0 t}, (N, >= H)) the result is e^{j nu_k t} X_k (on the amplitudes:
-    R numbers per column instead of three rows)."""
-    X = np.zeros((H, A.shape[0], 3, m), dtype=complex)
-    for k, basis, amp, row0, cols in terms:
-        jn = (1j * w0 * k)[:, None, None, None]
-        a = np.moveaxis(amp, 1, 0) / jn                                    # (M, N | 1, R, nb)
-        if phasors is not None:
-            a = a * phasors.T[k][:, :, None, None]
-        Au = A[:, None, _ATT, row0:row0 + 3] @ basis                     # (N, R, 3, nb)
-        x = _combine(Au, a / jn)
-        if row0 == 6:                   # gyro blocks: b_k on the tilt rows
-            x += _combine(basis, a)
-        X[_harmonics(k), :, :, cols] = x
-    return X
+
+def _cross_columns(g, basis):
+    """sum_r g_r x u_r, column by column: g (..., N, R, 3, nb) complex, u the
+    basis vectors (N, R, 3, nb) real: (..., N, 3, nb)."""
+    out = np.empty(g.shape[:-3] + g.shape[-2:], dtype=complex)
+    for i, (a, b) in enumerate(((1, 2), (2, 0), (0, 1))):
+        out[..., i, :] = (g[..., a, :] * basis[..., b, :]
+                          - g[..., b, :] * basis[..., a, :]).sum(axis=-2)
+    return out
 
 
 def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray]:
@@ -367,33 +363,42 @@ def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray
     The tilt oscillation takes its slowly varying correction,
     X_k = L^{-1} B_k - L^{-2} B_k', with B_k' the slope between the two points:
     in a turn the correction is a relative rate / nu ~ 5e-4 of the drift, 2e-5
-    of the sigmas, and the slope's own error a few per cent of that."""
+    of the sigmas, and the slope's own error a few per cent of that.
+
+    conj(A_k) X_k is conj(f_k) x X_k on the velocity rows; with
+    X_k = sum_r a_kr / (j nu_k) (u_r + A u_r / (j nu_k)) (:func:`_tilt_terms`)
+    and B_k = sum_r a_kr u_r at the two points (1, 2) the sum over the tones
+    comes first, g_r^(p) = sum_k conj(f_k) a_kr / (j nu_k)^p, and
+
+        sum_k conj(f_k) x X_k = sum_r g_r^(1) x u_r + g_r^(2) x A u_r
+                                - (g2_r^(2) x u2_r - g1_r^(2) x u1_r) / dt,
+
+    g2, g1 with the amplitudes of the two points (f_k at the point's own)."""
     vt, w0 = harmonic_coefficients(model.vibration_tones)
     K = vt.shape[1] - 1
     blocks = _vibrated_blocks(model)
     affected = _affected(model, blocks)
     n, m = len(drives[0]), affected.size
-    terms = [_tone_terms(model, blocks, vt, d, upto=K) for d in drives]
-    jn = 1j * w0 * np.arange(1, K + 1)[:, None, None, None]
-    slope = (_tilt_columns(terms[1], K + 1, n, m)
-             - _tilt_columns(terms[0], K + 1, n, m))[1:] / dt[:, None, None]
+    tilt = [_tilt_terms(_tone_terms(model, blocks, vt, d, upto=K), A, w0)
+            for d, A in zip(drives, cores)]
     out = []
-    for tm, d, A in zip(terms, drives, cores):
-        X = _tilt_amplitudes(tm, A, w0, K + 1, m)[1:]
-        X -= slope / jn**2
+    for i, d in enumerate(drives):
+        f = np.conj(_tone_forces(d, vt))
+        total = np.zeros((n, 3, m), dtype=complex)
+        for k, amp, u, Au, cols in tilt[i]:
+            jn = 1j * w0 * k
+            total[..., cols] += _cross_columns(_force_sums(f, k, amp, 1 / jn**2), Au)
+            if u is not None:
+                total[..., cols] += _cross_columns(_force_sums(f, k, amp, 1 / jn), u)
+        for sign, other in ((1.0, tilt[1]), (-1.0, tilt[0])):         # - L^{-2} B_k'
+            for k, amp, u, _, cols in other:
+                if u is not None:
+                    g = _force_sums(f, k, amp, 1 / (1j * w0 * k) ** 2)
+                    total[..., cols] -= sign * _cross_columns(g, u) / dt[:, None, None]
         c = np.zeros((n, model.n_core, model.layout.size - model.n_core))
-        c[:, _VEL, affected] = 2 * _cross_sum(np.conj(_tone_forces(d, vt)[1:]), X).real
+        c[:, _VEL, affected] = 2 * total.real
         out.append(c)
     return out[0], out[1]
-
-
-def _cross_sum(f, U):
-    """sum_k f_k x U_k, f (..., K, N, 3), U (..., K, N, 3, m) complex: (..., N, 3, m)."""
-    out = np.empty(U.shape[:-4] + U.shape[-3:], dtype=complex)
-    for i, (a, b) in enumerate(((1, 2), (2, 0), (0, 1))):
-        out[..., i, :] = (f[..., a, None] * U[..., b, :]
-                          - f[..., b, None] * U[..., a, :]).sum(axis=-3)
-    return out
 
 
 def oscillating_parts(model, drive, t, A, terms=None,
@@ -407,13 +412,15 @@ def oscillating_parts(model, drive, t, A, terms=None,
         W = 2 Re sum_q A_bar^{q-1} sum_{k, l, +-} e^{j mu t} f_k x X_l^(+-) / (j mu)^q,
 
     mu = nu_k +- nu_l != 0, A(F) the matrix with [F x] in the velocity-from-tilt
-    block, X_l^(+) = X_l (:func:`_tilt_amplitudes`, tilt rows), X_l^(-) = conj(X_l).
+    block, X_l^(+) = X_l (:func:`_tilt_terms`, tilt rows), X_l^(-) = conj(X_l).
     The A_bar terms matter through the altitude row (A_bar takes the vertical
     velocity oscillation into altitude). With phasors e_k = e^{j nu_k t} the
     pair sums factor, e^{j mu t} = e_k e_l^(+-): W's sums are
     sum_k (e_k f_k) x (R_q^(+-) (e_l^(+-) X_l^(+-)))_k, R_q^(+-) the constant
-    matrices (j (nu_k +- nu_l))^-q, one matrix product each. B enters V only
-    through its columns that reach the tilt rows.
+    matrices (j (nu_k +- nu_l))^-q; with X_l factored into its basis vectors
+    (:func:`_tilt_terms`) the products act on the amplitudes and the sums over k
+    on e_k f_k before the cross products. B enters V only through its columns
+    that reach the tilt rows.
 
     ``terms`` are the tone coefficients of ``drive`` (:func:`_tone_terms`),
     ``phasors`` e^{j k w0 t} (N, 2K + 1), when the caller has them already.
@@ -452,17 +459,29 @@ def oscillating_parts(model, drive, t, A, terms=None,
     if cols.size:
         Bt = Bbar[:, _ATT][:, :, cols]
         V[:, :, cols] = -neumann(*(_skew(F) @ Bt for F in Fq[1:]), weights=(1, 2, 3))
-    # harmonics first, X^(+) and X^(-) stacked, the R_q stacked: all of W's pair
-    # sums as one matrix product over (N, 3, m)
-    affected = _affected(model, blocks)
-    m = affected.size
-    Xp = _tilt_amplitudes(terms, A, w0, 2 * K + 1, m, phasors)[1:]         # e_l X_l (2K, N, 3, m)
-    Xp = np.concatenate([Xp, np.conj(Xp)]).reshape(4 * K, -1)
+    # W's pair sums: with e_l X_l^(+-) = sum_r alpha_lr^(1, +-) u_r + alpha_lr^(2, +-) A u_r,
+    # alpha^(p, +) = e_l a_lr / (j nu_l)^p, alpha^(p, -) its conjugate (u real), the R_q
+    # products act on the amplitudes (one matrix product for all q, p and +-), the sums
+    # over k on (e_k f_k), and one cross product per basis vector is left
     mu = tone[:, None] + np.concatenate([nu[1:], -nu[1:]])[None, :]        # (K, 4K)
     live = mu != 0
     inv = np.where(live, 1.0 / (1j * np.where(live, mu, 1.0)), 0.0)
     R = np.concatenate([inv ** q for q in (1, 2, 3)])                      # (3K, 4K)
-    S = _cross_sum(fpt, (R @ Xp).reshape(3, K, n, 3, m))                   # (3, N, 3, m)
+    affected = _affected(model, blocks)
+    S = np.zeros((3, n, 3, affected.size), dtype=complex)
+    for k, amp, u, Au, cols in _tilt_terms(terms, A, w0):
+        jn = (1j * w0 * k)[:, None, None, None]
+        M = k.size
+        alpha = np.empty((2 * M, 2, n) + amp.shape[2:], dtype=complex)    # (+-, p, N, R, nb)
+        alpha[:M, 0] = amp * ph[k - 1][:, :, None, None] / jn
+        alpha[:M, 1] = alpha[:M, 0] / jn
+        alpha[M:] = np.conj(alpha[:M])
+        beta = R[:, np.concatenate([k - 1, 2 * K + k - 1])] @ alpha.reshape(2 * M, -1)
+        g = np.einsum("kni,qkpnrj->qpnrij", fpt, beta.reshape((3, K) + alpha.shape[1:]),
+                      optimize=True)
+        S[..., cols] += _cross_columns(g[:, 1], Au)
+        if u is not None:
+            S[..., cols] += _cross_columns(g[:, 0], u)
     V[:, :, affected] += neumann(*S)
     return Y, V
 
