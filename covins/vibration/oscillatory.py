@@ -345,9 +345,9 @@ def _force_sums(f, k, amp, weights):
 
 
 def _cross_columns(g, basis):
-    """sum_r g_r x u_r, column by column: g (..., N, R, 3, nb) complex, u the
-    basis vectors (N, R, 3, nb) real: (..., N, 3, nb)."""
-    out = np.empty(g.shape[:-3] + g.shape[-2:], dtype=complex)
+    """sum_r g_r x u_r, column by column: g (..., N, R, 3, nb), u the basis
+    vectors (N, R, 3, nb): (..., N, 3, nb)."""
+    out = np.empty(g.shape[:-3] + g.shape[-2:], dtype=g.dtype)
     for i, (a, b) in enumerate(((1, 2), (2, 0), (0, 1))):
         out[..., i, :] = (g[..., a, :] * basis[..., b, :]
                           - g[..., b, :] * basis[..., a, :]).sum(axis=-2)
@@ -384,19 +384,19 @@ def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray
     out = []
     for i, d in enumerate(drives):
         f = np.conj(_tone_forces(d, vt))
-        total = np.zeros((n, 3, m), dtype=complex)
+        total = np.zeros((n, 3, m))                     # Re sum_k conj(f_k) x X_k (u real)
         for k, amp, u, Au, cols in tilt[i]:
             jn = 1j * w0 * k
-            total[..., cols] += _cross_columns(_force_sums(f, k, amp, 1 / jn**2), Au)
+            total[..., cols] += _cross_columns(_force_sums(f, k, amp, 1 / jn**2).real, Au)
             if u is not None:
-                total[..., cols] += _cross_columns(_force_sums(f, k, amp, 1 / jn), u)
+                total[..., cols] += _cross_columns(_force_sums(f, k, amp, 1 / jn).real, u)
         for sign, other in ((1.0, tilt[1]), (-1.0, tilt[0])):         # - L^{-2} B_k'
             for k, amp, u, _, cols in other:
                 if u is not None:
-                    g = _force_sums(f, k, amp, 1 / (1j * w0 * k) ** 2)
+                    g = _force_sums(f, k, amp, 1 / (1j * w0 * k) ** 2).real
                     total[..., cols] -= sign * _cross_columns(g, u) / dt[:, None, None]
         c = np.zeros((n, model.n_core, model.layout.size - model.n_core))
-        c[:, _VEL, affected] = 2 * total.real
+        c[:, _VEL, affected] = 2 * total
         out.append(c)
     return out[0], out[1]
 
@@ -436,20 +436,15 @@ def oscillating_parts(model, drive, t, A, terms=None,
         phasors = np.exp(1j * nu[None, :] * t[:, None])
     ph = phasors[:, 1:].T                                                  # e_l (2K, N), l = 1..2K
     fpt = ph[:K, :, None] * _tone_forces(drive, vt)[1:]                    # e_k f_k (K, N, 3)
-    Fq = [np.einsum("kni,k->ni", fpt, (1.0 / (1j * tone)) ** q) for q in range(1, 5)]
-
-    def pad(x):                   # velocity rows into the core
-        out = np.zeros((n, nc) + x.shape[2:], dtype=x.dtype)
-        out[:, _VEL] = x
-        return out
-
+    # only real parts reach the core, and A is real: 2 Re [x0 + A x1 + A^2 x2] is
+    # 2 (Re x0 + A Re x1 + A^2 Re x2), so F_q, the pair sums and the products are real
+    Fq = [np.einsum("kni,k->ni", fpt, (1.0 / (1j * tone)) ** q).real for q in range(1, 5)]
     a1, a2 = np.ascontiguousarray(A[:, :, _VEL]), np.ascontiguousarray((A @ A)[:, :, _VEL])
 
-    def neumann(x0, x1, x2, weights=(1, 1, 1)):   # 2 Re [x0 + A x1 + A^2 x2] (x on velocity rows)
-        out = weights[0] * pad(x0)
-        out += weights[1] * (a1 @ x1.real + 1j * (a1 @ x1.imag))
-        out += weights[2] * (a2 @ x2.real + 1j * (a2 @ x2.imag))
-        return 2 * out.real
+    def neumann(x0, x1, x2, weights=(1, 1, 1)):   # 2 [x0 + A x1 + A^2 x2], x real (velocity rows)
+        out = weights[1] * (a1 @ x1) + weights[2] * (a2 @ x2)
+        out[:, _VEL] += weights[0] * x0
+        return 2 * out
 
     Y = np.zeros((n, nc, nc))
     Y[:, :, _ATT] = neumann(*(_skew(F) for F in Fq[:3]))
@@ -468,7 +463,7 @@ def oscillating_parts(model, drive, t, A, terms=None,
     inv = np.where(live, 1.0 / (1j * np.where(live, mu, 1.0)), 0.0)
     R = np.concatenate([inv ** q for q in (1, 2, 3)])                      # (3K, 4K)
     affected = _affected(model, blocks)
-    S = np.zeros((3, n, 3, affected.size), dtype=complex)
+    S = np.zeros((3, n, 3, affected.size))                                 # Re W's sums
     for k, amp, u, Au, cols in _tilt_terms(terms, A, w0):
         jn = (1j * w0 * k)[:, None, None, None]
         M = k.size
@@ -478,7 +473,7 @@ def oscillating_parts(model, drive, t, A, terms=None,
         alpha[M:] = np.conj(alpha[:M])
         beta = R[:, np.concatenate([k - 1, 2 * K + k - 1])] @ alpha.reshape(2 * M, -1)
         g = np.einsum("kni,qkpnrj->qpnrij", fpt, beta.reshape((3, K) + alpha.shape[1:]),
-                      optimize=True)
+                      optimize=True).real
         S[..., cols] += _cross_columns(g[:, 1], Au)
         if u is not None:
             S[..., cols] += _cross_columns(g[:, 0], u)
