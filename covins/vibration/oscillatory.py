@@ -177,13 +177,28 @@ _DELTA = 1e-3
 def _end_point_groups(model, flight, points):
     """The step-end points (:func:`_step_end_points`) phase by phase: their
     indices, times t, the points c = t clipped to [_DELTA, duration - _DELTA]
-    and the drives at c - _DELTA, c, c + _DELTA from that phase."""
+    and one drive (3 N samples) at c - _DELTA, c, c + _DELTA from that phase
+    (:func:`_thirds` parts it)."""
     for p in np.unique(points[:, 0]).astype(int):
         sel = np.nonzero(points[:, 0] == p)[0]
         t = points[sel, 1]
         c = np.clip(t, _DELTA, flight.duration - _DELTA)
-        drives = [model.drive(flight.sample(x, phase=p)) for x in (c - _DELTA, c, c + _DELTA)]
-        yield p, sel, t, c, drives
+        yield p, sel, t, c, model.drive(flight.sample(np.concatenate([c - _DELTA, c, c + _DELTA]),
+                                                      phase=p))
+
+
+def _thirds(x):
+    """An array (3 N, ...) of the three points c - _DELTA, c, c + _DELTA as its parts."""
+    return np.split(x, 3)
+
+
+def _drive_rows(drive, rows):
+    """The drive at the samples ``rows``."""
+    n = len(drive)
+    return dataclasses.replace(drive, **{
+        f.name: getattr(drive, f.name)[rows] for f in dataclasses.fields(drive)
+        if isinstance(getattr(drive, f.name), np.ndarray) and getattr(drive, f.name).ndim
+        and getattr(drive, f.name).shape[0] == n})
 
 
 def _differences(lo, mid, hi, t, c):
@@ -217,10 +232,12 @@ def step_end_derivatives(model, flight, t0, h, evaluate):
 
     points, inverse = _step_end_points(flight, t0, h)
     out = None
-    for _, sel, t, c, drives in _end_point_groups(model, flight, points):
+    for _, sel, t, c, drive in _end_point_groups(model, flight, points):
+        n = t.size
+        drives = [_drive_rows(drive, slice(i * n, (i + 1) * n)) for i in range(3)]
         # linear in the coefficients: differences of the sums are the sums of the differences
         X = _differences(*(evaluate(d, t) for d in drives), t, c)
-        A = _differences(*(core_dynamics(d, model.earth, model.baro) for d in drives), t, c)
+        A = _differences(*_thirds(core_dynamics(drive, model.earth, model.baro)), t, c)
         part = X + A[:2]
         if out is None:
             out = tuple(np.zeros((points.shape[0],) + x.shape[1:]) for x in part)
@@ -521,19 +538,21 @@ def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np
     core = model.vibration_core
     Y = np.zeros((points.shape[0], nc, nc))
     WV = np.zeros((points.shape[0],) + phi_b.shape[1:])
-    for p, sel, t, c, drives in _end_point_groups(model, flight, points):
+    for p, sel, t, c, drive in _end_point_groups(model, flight, points):
         phasors = np.exp(1j * (w0 * np.arange(2 * K + 1))[None, :] * t[:, None])
-        terms = [_tone_terms(model, blocks, vt, d) for d in drives]
-        cores = [core_dynamics(d, model.earth, model.baro) for d in drives]
+        terms = _tone_terms(model, blocks, vt, drive)          # at c - _DELTA, c, c + _DELTA
+        cores = _thirds(core_dynamics(drive, model.earth, model.baro))
         # linear in the coefficients: differences of the sums are the sums of the differences
-        S = _differences(*(_point_sums(model, tm, w0, phasors, affected.size) for tm in terms),
-                         t, c)
+        sums = _point_sums(model, terms, w0, np.tile(phasors, (3, 1)), affected.size)
         A, dA, _ = _differences(*cores, t, c)
-        Z[sel] = _slaved_from_sums(A, dA, *S)
+        Z[sel] = _slaved_from_sums(A, dA, *_differences(*_thirds(sums), t, c))
         if not core:
             continue
-        if np.all(c == t):              # the middle drive is the one at t
-            drive, A, tm = drives[1], cores[1], terms[1]
+        if np.all(c == t):              # the middle points are those at t
+            mid = slice(t.size, 2 * t.size)
+            drive, A = _drive_rows(drive, mid), cores[1]
+            tm = [(k, u[mid], a[mid] if a.shape[0] > 1 else a, row0, cols)
+                  for k, u, a, row0, cols in terms]
         else:
             drive = model.drive(flight.sample(t, phase=p))
             A, tm = core_dynamics(drive, model.earth, model.baro), None
