@@ -61,20 +61,35 @@ def harmonic_coefficients(env) -> tuple[np.ndarray, np.ndarray]:
     return vt, 2 * np.pi * f0
 
 
-def _product_coefficients(vt: np.ndarray, fbar: np.ndarray, a: int, b: int) -> np.ndarray:
-    """P_k (N, 2K + 1) of (fbar_a + v_a)(fbar_b + v_b) at k = 0..2K (k = 0 left out).
+def _product_table(vt: np.ndarray, a: int, b: int) -> np.ndarray:
+    """T (4, 2K + 1) with P_k = T_0k + sum_c fbar_c T_{c+1, k} the coefficients of
+    (fbar_a + v_a)(fbar_b + v_b) at k = 0..2K (k = 0 left out).
 
-    The vibration x vibration part, the same at all times, is a convolution
+    The vibration x vibration part T_0, the same at all times, is a convolution
     (l + m = k) and a correlation (|l - m| = k): with c_d = sum_m v~_a,m+d conj(v~_bm),
-    sum_{l-m=k} v~_al conj(v~_bm) = c_k and sum_{m-l=k} conj(v~_al) v~_bm = conj(c_-k)."""
+    sum_{l-m=k} v~_al conj(v~_bm) = c_k and sum_{m-l=k} conj(v~_al) v~_bm = conj(c_-k);
+    fbar_a v~_bk + v~_ak fbar_b puts v~_b in row a + 1 and v~_a in row b + 1."""
     K = vt.shape[1] - 1
-    vv = np.convolve(vt[a], vt[b])                         # l + m = k, k = 0..2K
+    out = np.zeros((4, 2 * K + 1), dtype=complex)
+    out[0] = np.convolve(vt[a], vt[b])                     # l + m = k, k = 0..2K
     c = np.correlate(vt[a], vt[b], "full")                 # c_d at d + K, d = -K..K
-    vv[1:K + 1] += c[K + 1:] + np.conj(c[K - 1::-1])
-    out = np.broadcast_to(vv, (fbar.shape[0], 2 * K + 1)).copy()
-    out[:, :K + 1] += fbar[:, a, None] * vt[b][None, :] + vt[a][None, :] * fbar[:, b, None]
+    out[0, 1:K + 1] += c[K + 1:] + np.conj(c[K - 1::-1])
+    out[1 + a, :K + 1] += vt[b]
+    out[1 + b, :K + 1] += vt[a]
     out[:, 0] = 0.0
     return out
+
+
+def _product_coefficients(vt: np.ndarray, fbar: np.ndarray, a: int, b: int) -> np.ndarray:
+    """P_k (N, 2K + 1) of (fbar_a + v_a)(fbar_b + v_b) at k = 0..2K (k = 0 left out)."""
+    return np.column_stack([np.ones(fbar.shape[0]), fbar]) @ _product_table(vt, a, b)
+
+
+def _amplitudes(phi, table) -> np.ndarray:
+    """a_k = sum_s phi_s T_sk (N, M, R, nb) from phi (N, S) real and T (S, M, R, nb)."""
+    S = table.shape[0]
+    flat = np.ascontiguousarray(table).reshape(S, -1).view(float)
+    return (phi @ flat).view(complex).reshape((phi.shape[0],) + table.shape[1:])
 
 
 def _unit_probe(drive):
@@ -144,20 +159,23 @@ def _slaved_from_sums(A, dA, Sb, Sd, S2) -> np.ndarray:
 
 
 def _point_sums(model, terms, w0, phasors, width: int) -> np.ndarray:
-    """S_q (N, 4, nc, width) of :func:`slaved_response` for the tone coefficients
-    ``terms`` (:func:`_tone_terms`) at the times of ``phasors`` (e^{j k w0 t},
-    (N, 2K + 1)). With b_k = sum_r a_kr u_r (real basis vectors u_r, complex
-    amplitudes a_kr) the sum over the harmonics is one of the amplitudes,
+    """S_q (P N, 4, nc, width) of :func:`slaved_response` for the tone coefficients
+    ``terms`` (:func:`_tone_terms`, P N points: P sets of the N times of
+    ``phasors``, e^{j k w0 t} (N, 2K + 1)). With b_k = sum_r a_kr u_r (real
+    basis vectors u_r, complex amplitudes a_kr = sum_s phi_s T_skr, phi real)
+    the sums over the harmonics are those of the constant T_s, the same for
+    the P sets:
 
-        S_q = sum_r u_r 2 Re sum_k e^{j nu_k t} a_kr / (j nu_k)^q."""
-    out = np.zeros((phasors.shape[0], 4, model.n_core, width))
-    for k, basis, amp, row0, cols in terms:
+        S_q = sum_r u_r sum_s phi_s 2 Re sum_k e^{j nu_k t} T_skr / (j nu_k)^q."""
+    n = phasors.shape[0]
+    out = np.zeros((terms[0][2].shape[0] if terms else n, 4, model.n_core, width))
+    for k, basis, phi, table, row0, cols in terms:
         jn = 1j * w0 * k
         weights = phasors[:, None, k] / jn ** np.arange(1, 5)[:, None]           # (N, 4, M)
-        M, R, nb = amp.shape[1:]
-        sums = 2 * (weights @ amp.reshape(amp.shape[0], M, R * nb)).real       # (N, 4, R nb)
-        out[:, :, row0:row0 + 3, cols] = _combine(basis[:, None],
-                                                  sums.reshape(-1, 4, R, nb))
+        S, M, R, nb = table.shape
+        G = 2 * (weights.reshape(4 * n, M) @ np.moveaxis(table, 1, 0).reshape(M, -1)).real
+        sums = np.einsum("pns,nqsx->pnqx", phi.reshape(-1, n, S), G.reshape(n, 4, S, R * nb))
+        out[:, :, row0:row0 + 3, cols] = _combine(basis[:, None], sums.reshape(-1, 4, R, nb))
     return out
 
 
@@ -253,32 +271,33 @@ def _tone_terms(model, blocks, vt, drive, upto: int | None = None) -> list:
     gyros, velocity for accelerometers) at its live harmonics (2K for the
     anisoelastic products, K for the linear columns; none above ``upto``) is
 
-        b_k[:, :, j] = sum_r a_kr[:, j] u_r[:, :, j],
+        b_k[:, :, j] = sum_r a_kr[:, j] u_r[:, :, j],    a_kr = sum_s phi_s T_skr,
 
-    u_r real basis vectors (N, R, 3, nb) that turn with C_s^n, a_kr complex
-    amplitudes (N or 1, M, R, nb): for the anisoelastic products R = 1,
-    u = -C_s^n e_i and a_k = P_ik; for the linear columns R = 3 (the sensor
-    axes a), u_a = +-C_s^n c(e_a) (the block's columns at f_s = e_a) and
-    a_ka = v~_ak. Returns (harmonics k (M,), u, a, first row, columns) per
-    block with a term."""
+    u_r real basis vectors (N, R, 3, nb) that turn with C_s^n, the complex
+    amplitudes a_kr linear in real phi_s (N, S) with constant T (S, M, R, nb):
+    for the anisoelastic products R = 1, u = -C_s^n e_i, a_k = P_ik and
+    phi = (1, fbar) (:func:`_product_table`); for the linear columns R = 3 (the
+    sensor axes a), u_a = +-C_s^n c(e_a) (the block's columns at f_s = e_a),
+    a_ka = v~_ak and phi = 1. Returns (harmonics k (M,), u, phi, T, first row,
+    columns) per block with a term."""
     from covins.vibration.rectification import PAIRS
 
-    layout = model.layout
+    layout, n = model.layout, len(drive)
     probe, pos, terms = None, 0, []
     for block in blocks:
         width = layout[block.name].stop - layout[block.name].start
         cols = slice(pos, pos + width)
         pos += width
         if block.type.name == "gyro_g2":
-            g2 = np.stack([_product_coefficients(vt, drive.f_s, a, b)[:, 1:] for a, b in PAIRS],
-                          -1)                                              # (N, 2K, 3)
-            live = np.any(g2 != 0, axis=(0, 2))
+            table = np.stack([_product_table(vt, a, b)[:, 1:] for a, b in PAIRS], -1)  # (4, 2K, 3)
+            live = np.any(table != 0, axis=(0, 2))
             if upto is not None:
                 live[upto:] = False
             if not live.any():
                 continue
-            terms.append((np.nonzero(live)[0] + 1, -drive.c_sn[:, None],
-                          g2[:, live, None, :], 6, cols))
+            phi = np.column_stack([np.ones(n), drive.f_s])
+            terms.append((np.nonzero(live)[0] + 1, -drive.c_sn[:, None], phi,
+                          table[:, live, None, :], 6, cols))
         else:
             live = np.any(vt[:, 1:] != 0, axis=0)
             if not live.any():
@@ -287,9 +306,9 @@ def _tone_terms(model, blocks, vt, drive, upto: int | None = None) -> list:
             unit = block.type.columns(probe)                              # (3 axes, 3, nb)
             row0, sign = (6, -1.0) if block.type.target == "gyro" else (3, 1.0)
             basis = sign * (drive.c_sn[:, None] @ unit[None])            # (N, 3 axes, 3, nb)
-            amp = np.broadcast_to(vt[:, 1:][:, live].T[None, :, :, None],
-                                  (1, int(live.sum()), 3, width))
-            terms.append((np.nonzero(live)[0] + 1, basis, amp, row0, cols))
+            table = np.broadcast_to(vt[:, 1:][:, live].T[None, :, :, None],
+                                    (1, int(live.sum()), 3, width))
+            terms.append((np.nonzero(live)[0] + 1, basis, np.ones((n, 1)), table, row0, cols))
     return terms
 
 
@@ -345,20 +364,25 @@ def _tilt_terms(terms, A, w0):
     With b_k = sum_r a_kr u_r (:func:`_tone_terms`) it is a sum over the
     basis vectors, X_k = sum_r a_kr / (j nu_k) (u_r + (A u_r) / (j nu_k)), u_r
     itself on the tilt rows only for the gyro blocks. Per block: harmonics k,
-    the amplitudes harmonic first (M, N | 1, R, nb), u_r on the tilt rows
+    the amplitudes harmonic first (M, N, R, nb), u_r on the tilt rows
     (None for the accelerometers), A u_r there, and the columns."""
     out = []
-    for k, basis, amp, row0, cols in terms:
+    for k, basis, phi, table, row0, cols in terms:
         Au = A[:, None, _ATT, row0:row0 + 3] @ basis                      # (N, R, 3, nb)
-        out.append((k, np.moveaxis(amp, 1, 0), basis if row0 == 6 else None, Au, cols))
+        out.append((k, np.moveaxis(_amplitudes(phi, table), 1, 0),
+                    basis if row0 == 6 else None, Au, cols))
     return out
 
 
-def _force_sums(f, k, amp, weights):
-    """sum_k w_k a_kr f_k (N, R, 3, nb): ``f`` (..., N, 3) at the harmonics k
-    (leading axis), ``amp`` a_kr (M, N | 1, R, nb), ``weights`` w_k (M,)."""
-    a = np.broadcast_to(amp * weights[:, None, None, None], (k.size, f.shape[-2]) + amp.shape[2:])
-    return np.einsum("kni,knrj->nrij", f[k], a, optimize=True)
+def _force_sums(c_sn, v, phi, table, weights):
+    """sum_k w_k a_kr f_k (N, R, 3, nb) with f_k = C_s^n v_k (``v`` (3, M) at the
+    term's harmonics) and a_kr = sum_s phi_s T_skr (:func:`_tone_terms`):
+    C_s^n sum_s phi_s Q_s with the constant Q_s = sum_k w_k v_k T_skr."""
+    S, M, R, nb = table.shape
+    Q = np.einsum("im,smx->six", v * weights, table.reshape(S, M, R * nb))   # (S, 3, R nb)
+    X = (phi @ Q.reshape(S, -1)).reshape(-1, 3, R * nb)
+    out = (c_sn @ X.real + 1j * (c_sn @ X.imag)).reshape(-1, 3, R, nb)
+    return np.moveaxis(out, 1, 2)
 
 
 def _cross_columns(g, basis):
@@ -396,21 +420,23 @@ def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray
     blocks = _vibrated_blocks(model)
     affected = _affected(model, blocks)
     n, m = len(drives[0]), affected.size
-    tilt = [_tilt_terms(_tone_terms(model, blocks, vt, d, upto=K), A, w0)
-            for d, A in zip(drives, cores)]
+    terms = [_tone_terms(model, blocks, vt, d, upto=K) for d in drives]
     out = []
-    for i, d in enumerate(drives):
-        f = np.conj(_tone_forces(d, vt))
+    for i, (d, A) in enumerate(zip(drives, cores)):
         total = np.zeros((n, 3, m))                     # Re sum_k conj(f_k) x X_k (u real)
-        for k, amp, u, Au, cols in tilt[i]:
-            jn = 1j * w0 * k
-            total[..., cols] += _cross_columns(_force_sums(f, k, amp, 1 / jn**2).real, Au)
-            if u is not None:
-                total[..., cols] += _cross_columns(_force_sums(f, k, amp, 1 / jn).real, u)
-        for sign, other in ((1.0, tilt[1]), (-1.0, tilt[0])):         # - L^{-2} B_k'
-            for k, amp, u, _, cols in other:
-                if u is not None:
-                    g = _force_sums(f, k, amp, 1 / (1j * w0 * k) ** 2).real
+        for k, u, phi, table, row0, cols in terms[i]:
+            v, jn = np.conj(vt[:, k]), 1j * w0 * k
+            Au = A[:, None, _ATT, row0:row0 + 3] @ u
+            total[..., cols] += _cross_columns(_force_sums(d.c_sn, v, phi, table,
+                                                           1 / jn**2).real, Au)
+            if row0 == 6:
+                total[..., cols] += _cross_columns(_force_sums(d.c_sn, v, phi, table,
+                                                               1 / jn).real, u)
+        for sign, other in ((1.0, terms[1]), (-1.0, terms[0])):       # - L^{-2} B_k'
+            for k, u, phi, table, row0, cols in other:
+                if row0 == 6:
+                    g = _force_sums(d.c_sn, np.conj(vt[:, k]), phi, table,
+                                    1 / (1j * w0 * k) ** 2).real
                     total[..., cols] -= sign * _cross_columns(g, u) / dt[:, None, None]
         c = np.zeros((n, model.n_core, model.layout.size - model.n_core))
         c[:, _VEL, affected] = 2 * total
@@ -543,7 +569,7 @@ def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np
         terms = _tone_terms(model, blocks, vt, drive)          # at c - _DELTA, c, c + _DELTA
         cores = _thirds(core_dynamics(drive, model.earth, model.baro))
         # linear in the coefficients: differences of the sums are the sums of the differences
-        sums = _point_sums(model, terms, w0, np.tile(phasors, (3, 1)), affected.size)
+        sums = _point_sums(model, terms, w0, phasors, affected.size)
         A, dA, _ = _differences(*cores, t, c)
         Z[sel] = _slaved_from_sums(A, dA, *_differences(*_thirds(sums), t, c))
         if not core:
@@ -551,8 +577,8 @@ def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np
         if np.all(c == t):              # the middle points are those at t
             mid = slice(t.size, 2 * t.size)
             drive, A = _drive_rows(drive, mid), cores[1]
-            tm = [(k, u[mid], a[mid] if a.shape[0] > 1 else a, row0, cols)
-                  for k, u, a, row0, cols in terms]
+            tm = [(k, u[mid], phi[mid], table, row0, cols)
+                  for k, u, phi, table, row0, cols in terms]
         else:
             drive = model.drive(flight.sample(t, phase=p))
             A, tm = core_dynamics(drive, model.earth, model.baro), None
