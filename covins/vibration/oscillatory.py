@@ -174,7 +174,8 @@ def _point_sums(model, terms, w0, phasors, width: int) -> np.ndarray:
         weights = phasors[:, None, k] / jn ** np.arange(1, 5)[:, None]           # (N, 4, M)
         S, M, R, nb = table.shape
         G = 2 * (weights.reshape(4 * n, M) @ np.moveaxis(table, 1, 0).reshape(M, -1)).real
-        sums = np.einsum("pns,nqsx->pnqx", phi.reshape(-1, n, S), G.reshape(n, 4, S, R * nb))
+        sums = np.einsum("pns,nqsx->pnqx", phi.reshape(-1, n, S), G.reshape(n, 4, S, R * nb),
+                         optimize=True)
         out[:, :, row0:row0 + 3, cols] = _combine(basis[:, None], sums.reshape(-1, 4, R, nb))
     return out
 
