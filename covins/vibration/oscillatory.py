@@ -445,6 +445,38 @@ def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray
     return out[0], out[1]
 
 
+#: Points per block in W's pair sums.
+_POINTS = 128
+
+
+def _pair_sums(tilt, fpt, ph, R, w0, m: int) -> np.ndarray:
+    """Re of W's pair sums S_q (3, N, 3, m), q = 1..3 (:func:`oscillating_parts`),
+    from the tilt terms (:func:`_tilt_terms`), e_k f_k (K, N, 3), the phasors
+    e_l (2K, N) and the stacked R_q (3K, 4K).
+
+    With e_l X_l^(+-) = sum_r alpha_lr^(1, +-) u_r + alpha_lr^(2, +-) A u_r,
+    alpha^(p, +) = e_l a_lr / (j nu_l)^p and alpha^(p, -) its conjugate (u real),
+    the R_q products act on the amplitudes (one matrix product for all q, p and
+    +-), the sums over k on e_k f_k, and one cross product per basis vector is
+    left."""
+    K, n = fpt.shape[:2]
+    S = np.zeros((3, n, 3, m))
+    for k, amp, u, Au, cols in tilt:
+        jn = (1j * w0 * k)[:, None, None, None]
+        M = k.size
+        alpha = np.empty((2 * M, 2, n) + amp.shape[2:], dtype=complex)    # (+-, p, N, R, nb)
+        alpha[:M, 0] = amp * ph[k - 1][:, :, None, None] / jn
+        alpha[:M, 1] = alpha[:M, 0] / jn
+        alpha[M:] = np.conj(alpha[:M])
+        beta = R[:, np.concatenate([k - 1, 2 * K + k - 1])] @ alpha.reshape(2 * M, -1)
+        g = np.einsum("kni,qkpnrj->qpnrij", fpt, beta.reshape((3, K) + alpha.shape[1:]),
+                      optimize=True).real
+        S[..., cols] += _cross_columns(g[:, 1], Au)
+        if u is not None:
+            S[..., cols] += _cross_columns(g[:, 0], u)
+    return S
+
+
 def oscillating_parts(model, drive, t, A, terms=None,
                       phasors=None) -> tuple[np.ndarray, np.ndarray]:
     """Y (N, n_c, n_c) and W + V (N, n_c, n_s) at the times t (see above).
@@ -498,29 +530,18 @@ def oscillating_parts(model, drive, t, A, terms=None,
     if cols.size:
         Bt = Bbar[:, _ATT][:, :, cols]
         V[:, :, cols] = -neumann(*(_skew(F) @ Bt for F in Fq[1:]), weights=(1, 2, 3))
-    # W's pair sums: with e_l X_l^(+-) = sum_r alpha_lr^(1, +-) u_r + alpha_lr^(2, +-) A u_r,
-    # alpha^(p, +) = e_l a_lr / (j nu_l)^p, alpha^(p, -) its conjugate (u real), the R_q
-    # products act on the amplitudes (one matrix product for all q, p and +-), the sums
-    # over k on (e_k f_k), and one cross product per basis vector is left
     mu = tone[:, None] + np.concatenate([nu[1:], -nu[1:]])[None, :]        # (K, 4K)
     live = mu != 0
     inv = np.where(live, 1.0 / (1j * np.where(live, mu, 1.0)), 0.0)
     R = np.concatenate([inv ** q for q in (1, 2, 3)])                      # (3K, 4K)
     affected = _affected(model, blocks)
-    S = np.zeros((3, n, 3, affected.size))                                 # Re W's sums
-    for k, amp, u, Au, cols in _tilt_terms(terms, A, w0):
-        jn = (1j * w0 * k)[:, None, None, None]
-        M = k.size
-        alpha = np.empty((2 * M, 2, n) + amp.shape[2:], dtype=complex)    # (+-, p, N, R, nb)
-        alpha[:M, 0] = amp * ph[k - 1][:, :, None, None] / jn
-        alpha[:M, 1] = alpha[:M, 0] / jn
-        alpha[M:] = np.conj(alpha[:M])
-        beta = R[:, np.concatenate([k - 1, 2 * K + k - 1])] @ alpha.reshape(2 * M, -1)
-        g = np.einsum("kni,qkpnrj->qpnrij", fpt, beta.reshape((3, K) + alpha.shape[1:]),
-                      optimize=True).real
-        S[..., cols] += _cross_columns(g[:, 1], Au)
-        if u is not None:
-            S[..., cols] += _cross_columns(g[:, 0], u)
+    tilt = _tilt_terms(terms, A, w0)
+    S = np.empty((3, n, 3, affected.size))
+    for lo in range(0, n, _POINTS):     # in blocks of points: the temporaries stay small
+        p = slice(lo, lo + _POINTS)
+        S[:, p] = _pair_sums([(k, a[:, p], None if u is None else u[p], Au[p], cols)
+                              for k, a, u, Au, cols in tilt], fpt[:, p], ph[:, p], R, w0,
+                             affected.size)
     V[:, :, affected] += neumann(*S)
     return Y, V
 
