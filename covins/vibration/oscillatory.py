@@ -158,17 +158,17 @@ def _slaved_from_sums(A, dA, Sb, Sd, S2) -> np.ndarray:
     return y
 
 
-def _point_sums(model, terms, w0, phasors, width: int) -> np.ndarray:
+def _point_sums(model, terms, w0, phasors, points: int, width: int) -> np.ndarray:
     """S_q (P N, 4, nc, width) of :func:`slaved_response` for the tone coefficients
-    ``terms`` (:func:`_tone_terms`, P N points: P sets of the N times of
-    ``phasors``, e^{j k w0 t} (N, 2K + 1)). With b_k = sum_r a_kr u_r (real
+    ``terms`` (:func:`_tone_terms`) at ``points`` = P N points: P sets of the N
+    times of ``phasors``, e^{j k w0 t} (N, 2K + 1). With b_k = sum_r a_kr u_r (real
     basis vectors u_r, complex amplitudes a_kr = sum_s phi_s T_skr, phi real)
     the sums over the harmonics are those of the constant T_s, the same for
     the P sets:
 
         S_q = sum_r u_r sum_s phi_s 2 Re sum_k e^{j nu_k t} T_skr / (j nu_k)^q."""
     n = phasors.shape[0]
-    out = np.zeros((terms[0][2].shape[0] if terms else n, 4, model.n_core, width))
+    out = np.zeros((points, 4, model.n_core, width))
     for k, basis, phi, table, row0, cols in terms:
         jn = 1j * w0 * k
         weights = phasors[:, None, k] / jn ** np.arange(1, 5)[:, None]           # (N, 4, M)
@@ -213,11 +213,10 @@ def _thirds(x):
 
 def _drive_rows(drive, rows):
     """The drive at the samples ``rows``."""
-    n = len(drive)
+    values = {f.name: getattr(drive, f.name) for f in dataclasses.fields(drive)}
     return dataclasses.replace(drive, **{
-        f.name: getattr(drive, f.name)[rows] for f in dataclasses.fields(drive)
-        if isinstance(getattr(drive, f.name), np.ndarray) and getattr(drive, f.name).ndim
-        and getattr(drive, f.name).shape[0] == n})
+        name: x[rows] for name, x in values.items()
+        if isinstance(x, np.ndarray) and x.ndim and x.shape[0] == len(drive)})
 
 
 def _differences(lo, mid, hi, t, c):
@@ -445,7 +444,7 @@ def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray
     return out[0], out[1]
 
 
-#: Points per block in W's pair sums.
+#: Points per block in W's pair sums (its temporaries, ~0.5 MB at 128, stay small).
 _POINTS = 128
 
 
@@ -591,7 +590,7 @@ def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np
         terms = _tone_terms(model, blocks, vt, drive)          # at c - _DELTA, c, c + _DELTA
         cores = _thirds(core_dynamics(drive, model.earth, model.baro))
         # linear in the coefficients: differences of the sums are the sums of the differences
-        sums = _point_sums(model, terms, w0, phasors, affected.size)
+        sums = _point_sums(model, terms, w0, phasors, len(drive), affected.size)
         A, dA, _ = _differences(*cores, t, c)
         Z[sel] = _slaved_from_sums(A, dA, *_differences(*_thirds(sums), t, c))
         if not core:
