@@ -94,7 +94,14 @@ def phi_functions(z, kmax: int) -> np.ndarray:
         raise ValueError("phi_functions is for |z| <= 0.5 (the decay over one step)")
     out = np.empty(z.shape + (kmax + 1,))
     top = np.zeros_like(z)
-    for i in reversed(range(20)):        # Horner: sum_i z^i / (i + kmax)!
+    # as many terms as rounding needs: the dropped tail is below 1e-17 of the
+    # leading 1 / kmax! (20 terms at |z| = 0.5, 7 at the 0.04 of a 1 s step
+    # of a 26 s Markov state)
+    zmax = float(np.max(np.abs(z))) if z.size else 0.0
+    n = 1
+    while n < 20 and zmax**n * math.factorial(kmax) / math.factorial(n + kmax) > 1e-17:
+        n += 1
+    for i in reversed(range(n)):        # Horner: sum_i z^i / (i + kmax)!
         top = top * z + 1.0 / math.factorial(i + kmax)
     out[..., kmax] = top
     for k in range(kmax - 1, -1, -1):
