@@ -231,8 +231,10 @@ def phase_averaged_bruteforce(model, flight, times, env, *, points: int = 3,
     the transition to the core is of degree <= 1 and P of degree <= 2 in each
     phase: ``points`` = 3 is exact (for one tone per axis, or generally, at a
     cost of points^(number of tones)). With ``core_vibration`` the core
-    coupling f_n x tilt makes higher degrees appear, of relative size
-    (|v| / (nu R))^k-like small terms; raise ``points`` to see them vanish.
+    coupling f_n x tilt (the tilt oscillation times f_n, e^{j alpha} twice)
+    makes the state of degree <= 2 and P of degree <= 4 in each phase:
+    ``points`` = 5 is then exact (3 points are off by 1.4e-2 in the at-rest
+    altitude after 1 s, measured with fixed-phase propagations).
     """
     amp = env.amplitude
     live = [tuple(ix) for ix in np.argwhere(amp != 0)]

@@ -209,3 +209,37 @@ def test_independent_phases_have_no_first_order_sculling_mean():
     assert np.allclose(phase_moment(env, n), [1.0, 0.0])
     coherent = dataclasses.replace(env, coherence=(0.0, 0.7, 0.0), relative_phase=(0.0, 0.3, 0.0))
     assert phase_moment(coherent, n)[1] == pytest.approx(0.7 * np.exp(0.3j), rel=1e-12)
+
+
+@pytest.mark.parametrize("case", ["rest", "turn"])
+def test_uniform_phases_match_the_full_phase_average_at_the_end_of_a_minute(case):
+    """Against the exact phase average of fixed-phase runs with every term,
+    one tone per axis (with Y the state is of degree <= 2 in each phase, P of
+    degree <= 4: 5 points per phase, 125 runs, are exact; 5 and 7 points
+    agree to 4e-15): every study output at 60 s within 1e-6 (measured
+    4.4e-8, the altitude in the turn; 2.7e-8 at rest). Earlier in the minute
+    the non-accumulating f^n x tilt oscillations, not carried with random
+    phases, are larger (docs/vibration.md: 0.84 of the at-rest altitude
+    sigma, 7e-14 m, after 1 s)."""
+    from covins.covariance.outputs import output_sigma
+
+    if case == "rest":
+        study = load_study("vibration-15min")
+        outputs, base, flight, kw = study.outputs, _bare(study.model), study.flight, {}
+    else:
+        outputs, model, flight = turn_case(False)
+        base, kw = _bare(model), {"max_angle": 0.01}
+    env = dataclasses.replace(one_tone_environment(), phase=None)
+    times = np.array([60.0])
+    acc, last = 0.0, None
+    for phases in _cube(5):
+        last = propagate(with_vibration(base, dataclasses.replace(env, phase=phases), "fixed"),
+                         flight, times, budget=False, **kw)
+        acc = acc + last.core_cov
+    P = acc / 125
+    reference = dataclasses.replace(last, core_cov=P, state_var=np.concatenate(
+        [np.diagonal(P, axis1=1, axis2=2), last.state_var[:, P.shape[1]:]], axis=1))
+    ours = propagate(with_vibration(base, env, "uniform"), flight, times, budget=False, **kw)
+    worst = max(float(np.max(np.abs(output_sigma(ours, o) / output_sigma(reference, o) - 1)))
+                for o in outputs)
+    assert worst < 1e-6
