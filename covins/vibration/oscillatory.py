@@ -444,7 +444,7 @@ def sculling_couplings(model, drives, cores, dt) -> tuple[np.ndarray, np.ndarray
     return out[0], out[1]
 
 
-#: Points per block in W's pair sums (its temporaries, ~0.5 MB at 128, stay small).
+#: Points per block (at most) in W's pair sums (its temporaries, ~0.5 MB at 128, stay small).
 _POINTS = 128
 
 
@@ -453,23 +453,23 @@ def _pair_sums(tilt, fpt, ph, R, w0, m: int) -> np.ndarray:
     from the tilt terms (:func:`_tilt_terms`), e_k f_k (K, N, 3), the phasors
     e_l (2K, N) and the stacked R_q (3K, 4K).
 
-    With e_l X_l^(+-) = sum_r alpha_lr^(1, +-) u_r + alpha_lr^(2, +-) A u_r,
-    alpha^(p, +) = e_l a_lr / (j nu_l)^p and alpha^(p, -) its conjugate (u real),
-    the R_q products act on the amplitudes (one matrix product for all q, p and
-    +-), the sums over k on e_k f_k, and one cross product per basis vector is
-    left."""
+    With e_l X_l^(+-) = sum_r alpha_lr^(+-) (u_r / (j nu_l)^(+-) + A u_r / (j nu_l)^(+-)2),
+    alpha^(+) = e_l a_lr and alpha^(-) its conjugate (u real; (j nu)^(-) = -j nu), the
+    R_q products, with the powers of 1 / (j nu_l) on their columns, act on the
+    amplitudes (one matrix product for all q, both Neumann terms and +-), the sums
+    over k on e_k f_k, and one cross product per basis vector is left."""
     K, n = fpt.shape[:2]
     S = np.zeros((3, n, 3, m))
     for k, amp, u, Au, cols in tilt:
-        jn = (1j * w0 * k)[:, None, None, None]
         M = k.size
-        alpha = np.empty((2 * M, 2, n) + amp.shape[2:], dtype=complex)    # (+-, p, N, R, nb)
-        alpha[:M, 0] = amp * ph[k - 1][:, :, None, None] / jn
-        alpha[:M, 1] = alpha[:M, 0] / jn
+        alpha = np.empty((2 * M, n) + amp.shape[2:], dtype=complex)       # (+-, N, R, nb)
+        alpha[:M] = amp * ph[k - 1][:, :, None, None]
         alpha[M:] = np.conj(alpha[:M])
-        beta = R[:, np.concatenate([k - 1, 2 * K + k - 1])] @ alpha.reshape(2 * M, -1)
-        g = np.einsum("kni,qkpnrj->qpnrij", fpt, beta.reshape((3, K) + alpha.shape[1:]),
-                      optimize=True).real
+        jn = np.concatenate([1j * w0 * k, -1j * w0 * k])
+        Rk = R[:, np.concatenate([k - 1, 2 * K + k - 1])]
+        Rk = np.concatenate([Rk / jn, Rk / jn**2])                        # (2 3K, 2M)
+        beta = (Rk @ alpha.reshape(2 * M, -1)).reshape((2, 3, K) + alpha.shape[1:])
+        g = np.einsum("kni,pqknrj->qpnrij", fpt, beta, optimize=True).real
         S[..., cols] += _cross_columns(g[:, 1], Au)
         if u is not None:
             S[..., cols] += _cross_columns(g[:, 0], u)
@@ -536,8 +536,9 @@ def oscillating_parts(model, drive, t, A, terms=None,
     affected = _affected(model, blocks)
     tilt = _tilt_terms(terms, A, w0)
     S = np.empty((3, n, 3, affected.size))
-    for lo in range(0, n, _POINTS):     # in blocks of points: the temporaries stay small
-        p = slice(lo, lo + _POINTS)
+    edges = np.linspace(0, n, -(-n // _POINTS) + 1).astype(int)
+    for lo, hi in zip(edges[:-1], edges[1:]):   # in blocks of points: small temporaries
+        p = slice(lo, hi)
         S[:, p] = _pair_sums([(k, a[:, p], None if u is None else u[p], Au[p], cols)
                               for k, a, u, Au, cols in tilt], fpt[:, p], ph[:, p], R, w0,
                              affected.size)
