@@ -243,3 +243,42 @@ def test_uniform_phases_match_the_full_phase_average_at_the_end_of_a_minute(case
     worst = max(float(np.max(np.abs(output_sigma(ours, o) / output_sigma(reference, o) - 1)))
                 for o in outputs)
     assert worst < 1e-6
+
+
+def test_sculling_polynomials_give_the_fixed_phase_sculling_drift():
+    """Every specific-force coefficient a source (g^2, g-sensitive,
+    accelerometer scale factor and misalignment), the C-130A's nine tones at
+    fixed phases, in flight (the turn to 180, where fbar and C_s^n turn): the
+    sculling polynomials Q_p evaluated at the phases give the coupling
+    -C_s^n sum_p fhat_p Q_p that covins.vibration.oscillatory.sculling_couplings
+    computes for those phases, to 1e-5 of its largest entry (measured
+    7.4e-6, gyro_g2.y: the latter also has the second Neumann term, a
+    relative |A| / nu; with the tones at ten times their frequency the
+    difference is ten times smaller)."""
+    from covins.covariance.propagate import _live_blocks
+    from covins.vibration.oscillatory import sculling_couplings
+    from covins.vibration.sculling import G0
+
+    _, model, flight = turn_case(True)
+    c130 = load_study("c130a-vibration").model.vibration_random
+    phases = np.random.default_rng(3).uniform(0, 2 * np.pi, c130.amplitude.shape)
+    fixed = _live_blocks(with_vibration(_bare(model), dataclasses.replace(c130, phase=phases),
+                                        "fixed"))
+    t = np.array([5.0, 20.0, 40.0])
+    drive = fixed.drive(flight.sample(t))
+    core = fixed.evaluate(drive).core
+    ours, _ = sculling_couplings(fixed, (drive, drive), (core, core), np.ones(t.size))
+    exps = np.exp(1j * phases.reshape(-1))
+    fhat = np.concatenate([np.ones((t.size, 1)), drive.f_s / G0], axis=1)
+    nc, checked = fixed.n_core, 0
+    for name, items in sculling_variables(fixed, c130).items():
+        w = np.zeros((4, 3))
+        for label, poly in items:
+            if label != "rectified" and poly:
+                n = np.array(list(poly), dtype=float)
+                w[label] += (np.prod(exps[None, :] ** n, axis=1) @ np.array(list(poly.values()))).real
+        column = -np.einsum("nij,nj->ni", drive.c_sn, fhat @ w)
+        reference = ours[:, 3:6, fixed.layout.index(name) - nc]
+        assert np.max(np.abs(column - reference)) < 1e-5 * np.max(np.abs(reference)), name
+        checked += 1
+    assert checked == 9          # the three g^2 and six g-sensitive coefficients

@@ -11,7 +11,8 @@ f_k = C_s^n v~_k itself rectifies into a velocity drift, the *sculling drift*
     Q = 2 Re sum_k [conj(v~_k) x u_k] / (j nu_k),       v~_ak = A_ak e^{j alpha_ak} / 2,
 
 a constant coupling from s_j to the velocity rows (first term of
-L^{-1} = (j nu - A)^-1; the next are a relative |A| / nu < 1e-6 smaller).
+L^{-1} = (j nu - A)^-1; the next is a relative |A| / nu smaller, 7e-6 in the
+C-130A's turn at 51 Hz, tests/test_vibration_sculling.py).
 u_k is linear in the tones and in the mean specific force fbar_s(t), so
 Q = sum_p fhat_p(t) Q_p(alpha) with fhat = (1, fbar_s / g0): for the
 anisoelastic term D_i f_a f_b, u_k = e_i (fbar_a v~_bk + v~_ak fbar_b + P^vv_ik)
@@ -50,10 +51,11 @@ triple products) form a group whose states are first-order Gauss-Markov
 with time constant 4 / (|n|^2 s2), uncorrelated with the other groups
 (the rectified state's 2 / s2 is the |n|^2 = 2 case).
 
-Not carried here (second order in the relative size of the oscillatory
-terms, see docs/vibration.md for the measured gap): the velocity oscillation
-Y of the slow tilt and its correlation with the sensor columns' oscillatory
-terms, and the second-order oscillations W, V of the fixed-phase form.
+Not carried: the fluctuation's second Neumann term and slope correction (a
+relative |A| / nu or rate / nu of it: 1e-11 of the sigmas at rest, 1.6e-7 in
+a turn, tests/test_vibration_sculling.py), and, outside this module, the
+non-accumulating oscillations Y, W, V of the fixed-phase form under random
+phases (docs/vibration.md measures that gap).
 """
 
 from __future__ import annotations
@@ -71,7 +73,7 @@ from covins.vibration.rectification import PAIRS
 G0 = 9.80665
 
 __all__ = ["ScullingTerms", "phase_moment", "sculling_variables", "sculling_states",
-           "sculling_columns"]
+           "sculling_columns", "mean_sculling_couplings", "with_sculling"]
 
 #: Levi-Civita symbol eps[m, c, d]
 _EPS = np.zeros((3, 3, 3))
