@@ -33,7 +33,7 @@ from covins.errors import InputError
 from covins.models.core import Drive
 from covins.models.states import ErrorState
 
-__all__ = ["BlockType", "Block", "BLOCK_TYPES"]
+__all__ = ["BlockType", "Block", "BLOCK_TYPES", "unit_force_columns"]
 
 _AXES = "xyz"
 _E = np.eye(3)
@@ -188,3 +188,15 @@ class Block:
         if tuple(s.name for s in self.states) != want:
             raise InputError(f"block {self.name!r} of type {self.type.name!r} must have the "
                              f"states {', '.join(want)}", key=self.name)
+
+
+def unit_force_columns(block_type: BlockType) -> np.ndarray:
+    """The columns of a block linear in the specific force per unit specific
+    force along each sensor axis, (3 axes a, 3, k): column j of entry a is
+    the error per unit state j when f_s = e_a (the g-sensitive gyro terms,
+    accelerometer scale factors and misalignments depend on the drive only
+    through f_s)."""
+    z, z3 = np.zeros(3), np.zeros((3, 3))
+    probe = Drive(time=z, lat=z, alt=z, ground_speed=z, vel=z3, f_n=z3,
+                  c_sn=np.broadcast_to(np.eye(3), (3, 3, 3)).copy(), f_s=np.eye(3), w_s=z3)
+    return block_type.columns(probe)

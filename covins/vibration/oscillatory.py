@@ -32,6 +32,8 @@ import dataclasses
 
 import numpy as np
 
+from covins.models.blocks import unit_force_columns
+
 __all__ = ["harmonic_coefficients", "slaved_response", "step_end_derivatives",
            "sculling_couplings",
            "oscillating_parts", "fixed_phase_step"]
@@ -90,17 +92,6 @@ def _amplitudes(phi, table) -> np.ndarray:
     S = table.shape[0]
     flat = np.ascontiguousarray(table).reshape(S, -1).view(float)
     return (phi @ flat).view(complex).reshape((phi.shape[0],) + table.shape[1:])
-
-
-def _unit_probe(drive):
-    """A three-sample drive with f_s the unit vectors (other fields of sample 0)."""
-    fields = {}
-    for f in dataclasses.fields(drive):
-        value = getattr(drive, f.name)
-        if isinstance(value, np.ndarray) and value.ndim and value.shape[0] == len(drive):
-            fields[f.name] = np.broadcast_to(value[:1], (3,) + value.shape[1:]).copy()
-    fields["f_s"] = np.eye(3)
-    return dataclasses.replace(drive, **fields)
 
 
 def slaved_response(nu, t, A, dA, b, db, d2b) -> np.ndarray:
@@ -283,7 +274,7 @@ def _tone_terms(model, blocks, vt, drive, upto: int | None = None) -> list:
     from covins.vibration.rectification import PAIRS
 
     layout, n = model.layout, len(drive)
-    probe, pos, terms = None, 0, []
+    pos, terms = 0, []
     for block in blocks:
         width = layout[block.name].stop - layout[block.name].start
         cols = slice(pos, pos + width)
@@ -302,8 +293,7 @@ def _tone_terms(model, blocks, vt, drive, upto: int | None = None) -> list:
             live = np.any(vt[:, 1:] != 0, axis=0)
             if not live.any():
                 continue
-            probe = _unit_probe(drive) if probe is None else probe
-            unit = block.type.columns(probe)                              # (3 axes, 3, nb)
+            unit = unit_force_columns(block.type)                         # (3 axes, 3, nb)
             row0, sign = (6, -1.0) if block.type.target == "gyro" else (3, 1.0)
             basis = sign * (drive.c_sn[:, None] @ unit[None])            # (N, 3 axes, 3, nb)
             table = np.broadcast_to(vt[:, 1:][:, live].T[None, :, :, None],

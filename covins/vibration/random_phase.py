@@ -61,11 +61,12 @@ in docs/vibration.md (8.5e-6 of the position sigmas after 1 s, 1.6e-8 after
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from covins.errors import InputError
+from covins.models.blocks import unit_force_columns
 
 try:  # numba compiles the response recursion; without it the Python loop runs
     from numba import njit
@@ -224,13 +225,8 @@ def forcing_columns(model, terms: RandomPhaseTerms, drive) -> np.ndarray:
         if name in _LINEAR_IN_F:
             rows = att if block.type.target == "gyro" else vel
             sign = -1.0 if block.type.target == "gyro" else 1.0
-            for a in range(3):
-                unit = np.zeros(3)
-                unit[a] = 1.0
-                probe = replace(drive, f_s=np.broadcast_to(unit, drive.f_s.shape).copy())
-                column = sign * (drive.c_sn @ block.type.columns(probe)[:, :, own])
-                for c_local, c in enumerate(cols):
-                    b[:, a, rows, c] = column[:, :, c_local]
+            unit = unit_force_columns(block.type)[:, :, own]               # (3 axes, 3, k)
+            b[:, :, rows, cols] = sign * np.einsum("nij,ajk->naik", drive.c_sn, unit)
         elif name == "gyro_g2":
             # static g x vibration: fbar_a v_b + v_a fbar_b of gyro i's pair (a, b)
             for i, c in zip(own, cols):

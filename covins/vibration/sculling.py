@@ -66,6 +66,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from covins.models.blocks import unit_force_columns
 from covins.vibration.rectification import PAIRS
 
 #: Scale of the specific force in fhat (standard gravity; any constant would do:
@@ -179,15 +180,6 @@ def phase_moment(env, n: np.ndarray) -> np.ndarray:
     return np.prod(per_tone, axis=-1)
 
 
-def _unit_probe():
-    """A three-sample drive with f_s the unit vectors (for the g-sensitive U_j)."""
-    from covins.models.core import Drive
-
-    z, z3 = np.zeros(3), np.zeros((3, 3))
-    return Drive(time=z, lat=z, alt=z, ground_speed=z, vel=z3, f_n=z3,
-                 c_sn=np.broadcast_to(np.eye(3), (3, 3, 3)).copy(), f_s=np.eye(3), w_s=z3)
-
-
 def sculling_variables(model, env) -> dict[str, list[tuple[object, dict]]]:
     """The random variables xi of each affected gyro state (name -> [(label, polynomial)]):
     ``"rectified"`` r_i (anisoelastic states) and (p, m), the component m of
@@ -239,7 +231,7 @@ def sculling_variables(model, env) -> dict[str, list[tuple[object, dict]]]:
                         items.append(((p + 1, m), {n: G0 * c for n, c in poly.items()}))
                 out[state.name] = items
         elif block.type.name == "gyro_g":
-            unit = block.type.columns(_unit_probe())         # (axis b, drift d, state)
+            unit = unit_force_columns(block.type)             # (axis b, drift d, state)
             for j, state in enumerate(block.states):
                 if state.sigma0 <= 0:
                     continue
