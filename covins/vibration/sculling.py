@@ -295,8 +295,8 @@ def sculling_states(model, env, phases: str, diffusion_rate: float | None):
     targets, weights, states, rect_sigma = [], [], [], {}
     for name, items in sculling_variables(model, env).items():
         sigma = model.layout.state(name).sigma0
-        groups = sorted({_group_of(n, diffusing) for _, p in items for n in p} - {0}
-                        or {0}) if diffusing else [0]
+        groups = sorted({_group_of(n, diffusing) for _, p in items
+                         for n, c in p.items() if c != 0} - {0}) or [0]
         for g in groups:
             polys = [{n: c for n, c in p.items() if _group_of(n, diffusing) == g}
                      for _, p in items]
