@@ -331,7 +331,7 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     c_s = np.transpose(w_noisy, (0, 3, 2, 1)) @ coef                # (N, k, nc, M)
     # where A, b or d vary within the step: the sub-interval's own block exponential
     varying = _varying_steps(h, scale, a1, a2, b1[..., noisy], b2[..., noisy], d1[:, noisy],
-                             d2[:, noisy])
+                             d2[:, noisy], np.sqrt(np.maximum(qa, qb)))
     if varying.size:
         c_s[varying] = _partial_responses(
             h[varying], a1[varying], a2[varying], b1[varying][..., noisy],
@@ -353,7 +353,8 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, listed)
 
 
-def _varying_steps(h, scale, a1, a2, b1=None, b2=None, d1=None, d2=None) -> np.ndarray:
+def _varying_steps(h, scale, a1, a2, b1=None, b2=None, d1=None, d2=None,
+                   strength=None) -> np.ndarray:
     """Indices of the steps along which A (and the columns b, the decays d, if given) vary.
 
     The whole-step forms of :func:`structured_step` take the transition over
@@ -361,7 +362,13 @@ def _varying_steps(h, scale, a1, a2, b1=None, b2=None, d1=None, d2=None) -> np.n
     order of the change of the exponent between the Gauss points relative to
     the exponent, h ||A2 - A1|| in the balanced norm (``scale``, see
     :func:`_balancing`), ||b2 - b1|| / ||b1|| per column (rows balanced) and
-    h |d2 - d1|. Steps where any of these exceeds ``_VARYING_TOL`` (1e-7)
+    h |d2 - d1|; with ``strength`` (sqrt(q) per column) a column's change is
+    taken relative to the largest |b| sqrt(q) of the step, so that a column
+    that drives next to nothing (a sculling state's, multiplied by a
+    level-flight horizontal specific force) does not make every step vary:
+    on the diffusing c130a-vibration flight that leaves 1348 instead of 8357
+    sub-interval steps, with every output sigma the same to 2e-16 and every
+    budget entry to 1e-7. Steps where any of these exceeds ``_VARYING_TOL`` (1e-7)
     take the sub-interval forms (:func:`_partial_responses`). Along the
     C-130A mission (sign3, default steps) the largest of them is 5e-3 to 0.5
     in turns and pitch manoeuvres (the sensor columns turn), 1.4e-6 to 6e-5
@@ -375,6 +382,14 @@ def _varying_steps(h, scale, a1, a2, b1=None, b2=None, d1=None, d2=None) -> np.n
     if b1 is not None and b1.shape[-1]:
         col = np.abs(b1 * inv[:, None]).max(axis=1)                       # (N, k)
         dcol = np.abs((b2 - b1) * inv[:, None]).max(axis=1)
+        if strength is not None:
+            # a column's change relative to the largest noise-driven column of
+            # the step (|b| sqrt(q)): a column that only passes near zero (one
+            # multiplied by a level-flight specific-force component) and drives
+            # next to nothing does not make its step vary
+            w = strength.reshape(strength.shape[0], -1)                  # (N, k)
+            col = np.broadcast_to((col * w).max(axis=1, keepdims=True), col.shape)
+            dcol = dcol * w
         rel = np.divide(dcol, col, out=np.where(dcol > 0, np.inf, 0.0), where=col > 0)
         change = np.maximum(change, rel.max(axis=1))
         change = np.maximum(change, h * np.abs(d2 - d1).max(axis=1))
