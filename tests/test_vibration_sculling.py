@@ -185,19 +185,37 @@ def test_diffusing_groups_decorrelate_as_a_monte_carlo_of_the_phase_walks():
     assert taus == {round(4 / (g * s2), 9) for g in groups}
 
 
-def test_sculling_states_are_vibration_sources_that_add_up_to_the_total():
-    """c130a-vibration's first 300 s with uniform phases: the sculling states
-    are budget sources of the vibration group, and the budget sums to the
-    total core variance to 1e-10."""
-    study = load_study("c130a-vibration")
+@pytest.mark.parametrize("phases", ["uniform", "diffusing"])
+def test_the_sculling_block_is_one_source_equal_to_its_states_taken_one_by_one(phases):
+    """c130a-vibration's first 300 s (takeoff, climb, the departure turn): the
+    sculling block is one budget source of the vibration group; it equals the
+    sum of its states' initial and noise sources propagated one by one (the
+    per-source kernel, an independent route through the recursion) to 1e-12
+    of itself in each core variance (4e-15 measured), and the budget adds up to the total core variance
+    and to the total variance of each sculling state to 1e-10."""
+    from covins.covariance.outputs import own_variance
+
+    study = load_study("c130a-vibration", [f'vibration.phases="{phases}"'])
     times = np.arange(30.0, 301.0, 30.0)
     result = propagate(study.model, study.flight, times)
-    names = [s.name for s in result.sources]
-    assert any(n.startswith("vibration_sculling.") for n in names)
-    assert {s.group for s in result.sources if s.name.startswith("vibration_sculling.")} \
-        == {"vibration"}
+    block = [s for s in result.sources if s.kind == "block"]
+    (src,) = block
+    rows = study.model.layout["vibration_sculling"]
+    assert (src.name, src.group, src.index, src.size) == (
+        "vibration_sculling", "vibration", rows.start, rows.stop - rows.start)
+    one_by_one = dataclasses.replace(study.model, blocks=tuple(
+        dataclasses.replace(b, one_source=False) for b in study.model.blocks))
+    split = propagate(one_by_one, study.flight, times)
+    parts = [i for i, s in enumerate(split.sources) if s.state.startswith("vibration_sculling.")]
+    assert len(parts) == (2 if phases == "diffusing" else 1) * src.size
     total = np.diagonal(result.core_cov, axis1=1, axis2=2)
+    j = result.sources.index(src)
+    np.testing.assert_allclose(result.source_core_var[:, j],
+                               split.source_core_var[:, parts].sum(axis=1), rtol=1e-12)
     np.testing.assert_allclose(result.source_core_var.sum(axis=1), total, rtol=1e-10)
+    for k in range(rows.start, rows.stop):
+        own = np.array([own_variance(result, at, k).sum() for at in range(times.size)])
+        np.testing.assert_allclose(own, result.state_var[:, k], rtol=1e-10)
 
 
 def test_independent_phases_have_no_first_order_sculling_mean():

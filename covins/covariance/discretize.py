@@ -156,10 +156,34 @@ def _balancing(omega_a: np.ndarray) -> np.ndarray:
     return s
 
 
+def _balanced_norm(omega_a: np.ndarray, scale: np.ndarray) -> float:
+    """The largest row-sum norm of a chunk's Omega_a in the balanced units."""
+    balanced = omega_a * (1.0 / scale)[:, None] * scale[None, :]
+    return float(np.abs(balanced).sum(axis=-1).max())
+
+
+def _noise_nodes(rho: float) -> int:
+    """Gauss-Legendre nodes for the noise integrals of :func:`structured_step`.
+
+    The response c(s) = sum_p s^p gamma_p to an impulse a fraction s before
+    the step's end has ||gamma_p|| <= rho^(p - 1) / (p - 1)! ||gamma_1||, rho the
+    balanced norm of Omega_a or the decay over the step, whichever is
+    larger; so the coefficient of s^P in c c' is below (2 rho)^(P - 2) / (P - 2)!
+    of the leading one (one more degree from the density, linear in s). M
+    nodes integrate degrees up to 2M - 1 exactly: the least M with
+    6 (2 rho)^(2M - 3) / (2M - 3)! < 1e-17 leaves the noise integrals exact to
+    rounding (7 nodes at the 0.05 of a 1 s step, instead of the terms + 2 = 11
+    that integrate the truncated series exactly).
+    """
+    m = 2
+    while 6 * (2 * rho) ** (2 * m - 3) / math.factorial(2 * m - 3) > _TAYLOR_TOL:
+        m += 1
+    return m
+
+
 def _taylor_terms(omega_a: np.ndarray, scale: np.ndarray) -> int:
     """Number of Taylor terms so that ||Omega_a||^K / K! < 1e-17 in the balanced norm."""
-    balanced = omega_a * (1.0 / scale)[:, None] * scale[None, :]
-    eta = np.abs(balanced).sum(axis=-1).max()
+    eta = _balanced_norm(omega_a, scale)
     k, term = 0, 1.0
     while term > _TAYLOR_TOL or k < 4:
         k += 1
@@ -219,8 +243,10 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     c_j(s) = s sum_i (s Omega_a)^i omega_b[:, j] phi_{i+1}(s delta_j), a
     polynomial in s (times phi-functions of s delta, themselves rapidly
     convergent series), and both integrals are computed by Gauss-Legendre
-    quadrature with terms + 2 nodes, exact for the truncated series (with F
-    constant: Van Loan's Qd). Where they vary (turns, pitch manoeuvres,
+    quadrature, with as many nodes as make them exact to rounding
+    (``_noise_nodes``: the integrands' terms fall as (2 rho)^k / k!, so 7
+    nodes at 1 s steps where terms + 2 = 11 would be exact for the truncated
+    series; with F constant: Van Loan's Qd). Where they vary (turns, pitch manoeuvres,
     roll-ins, changes of speed; ``_varying_steps``), c_j(s) is the phi_b
     column of the fourth-order Magnus exponential of that sub-interval
     instead, A, b_j and d_j linear through their Gauss-point values
@@ -251,8 +277,8 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
 
         q_cc = h int_0^1 q_j(s) g_j(s) g_j(s)' ds,
 
-    a polynomial of degree 2 terms + 3: exact with the same terms + 2 Gauss-Legendre
-    nodes. With F constant over the step this is the exact integral (Van Loan's
+    a polynomial of degree 2 terms + 3 whose terms fall as for the noise
+    above: exact to rounding with the same nodes. With F constant over the step this is the exact integral (Van Loan's
     Qd restricted to the core). Where A varies within the step the transition
     of the last fraction s is the fourth-order Magnus exponential of that
     sub-interval instead (A linear through its Gauss-point values; see
@@ -291,19 +317,23 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     phi_1 = np.einsum("i,nijk->njk", inv_fact[1:terms + 2], powers)
     phi_b = phi_1 @ omega_b       # exact for the still columns; decaying ones follow
     w_all = powers @ omega_b[:, None, :, special]    # (N, terms + 1, nc, k): Omega_a^i omega_b
-    pos = np.searchsorted(special, decaying)
-    if decaying.size:
-        phis = phi_functions(delta[:, decaying], terms + 1)          # (N, m, terms + 2)
-        phi_b[:, :, decaying] = np.einsum("nijm,nmi->njm", w_all[..., pos],
-                                          phis[..., 1:terms + 2])
+    for cols, z in _shared_columns(delta[:, decaying]):   # one phi-function per distinct decay
+        phis = phi_functions(z, terms + 1)[:, 1:terms + 2]                # (N, terms + 1)
+        w = w_all[..., np.searchsorted(special, decaying[cols])]          # (N, terms + 1, nc, m)
+        phi_b[:, :, decaying[cols]] = (phis[:, None, :] @ w.reshape(n, terms + 1, -1)
+                                       ).reshape(n, nc, cols.size)
     phi_d = np.exp(delta)
 
     dn = delta[:, noisy]                                            # (N, k)
     # q linear in time through its Gauss-point values: at the node s (the
     # fraction of the step still to go), t = h (1 - s)
-    nodes, weights = np.polynomial.legendre.leggauss(terms + 2)
-    nodes, weights = 0.5 * (nodes + 1), 0.5 * weights
     g1, g2 = GAUSS2
+    eps = ((d2 - d1)[:, noisy] * h[:, None] / (2 * (g2 - g1)))[..., None]
+    # the integrands are series in s whose terms fall as (2 rho)^k / k!: nodes to rounding
+    rho = max([_balanced_norm(omega_a, scale), _balanced_norm((a2 - a1) * h[:, None, None], scale)]
+              + [float(np.abs(x).max()) for x in (dn, eps) if x.size])
+    nodes, weights = np.polynomial.legendre.leggauss(min(_noise_nodes(rho), terms + 2))
+    nodes, weights = 0.5 * (nodes + 1), 0.5 * weights
     frac = ((1 - nodes) - g1) / (g2 - g1)                           # (M,)
     qa, qb = q1[:, noisy], q2[:, noisy]
     q_nodes = (qa[..., None] + (qb - qa)[..., None] * frac) * h[:, None, None]  # (N, k, M)
@@ -311,7 +341,6 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     # the decay rate is linear in time too: int_t^h d = delta s + eps (s - s^2),
     # eps = d' h^2 / 2, so that a Markov state with q = -2 sigma^2 d stays
     # exactly stationary (the integral of q e^(2 E) is sigma^2 (1 - e^(2 delta)))
-    eps = ((d2 - d1)[:, noisy] * h[:, None] / (2 * (g2 - g1)))[..., None]
     decay_s = np.exp(nodes * dn[..., None] + eps * (nodes - nodes**2))   # (N, k, M)
     q_ss = np.zeros_like(q1)
     q_ss[:, noisy] = (wq * decay_s**2).sum(-1)
@@ -319,16 +348,20 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     # c(s) = sum_i s^(i+1) phi_{i+1}(s delta) Omega_a^i omega_b; q_cs and q_cc are
     # polynomial integrals in s, exact with terms + 2 Gauss-Legendre nodes
     pos = np.searchsorted(special, noisy)
-    w_noisy = w_all[..., pos]                                       # (N, T+1, nc, k)
-    # coef[n, k, i, m] = s_m^(i+1) phi_{i+1}(s_m delta_k): 1/(i+1)! where delta = 0
+    # coef[n, i, m] = s_m^(i+1) phi_{i+1}(s_m delta): 1/(i+1)! where delta = 0, one per
+    # distinct decay column (the Markov states of one time constant share it)
     powers_s = nodes[None, :] ** np.arange(1, terms + 2)[:, None]   # (T+1, M)
-    coef = np.broadcast_to(powers_s * inv_fact[1:terms + 2, None],
-                           dn.shape + powers_s.shape).copy()      # (N, k, T+1, M)
-    moving = np.any(dn != 0, axis=0)
-    if moving.any():
-        phi_s = phi_functions(nodes[None, None, :] * dn[:, moving, None], terms + 1)
-        coef[:, moving] = powers_s * np.moveaxis(phi_s[..., 1:], -1, -2)
-    c_s = np.transpose(w_noisy, (0, 3, 2, 1)) @ coef                # (N, k, nc, M)
+    still = powers_s * inv_fact[1:terms + 2, None]
+    c_s = np.empty((n, noisy.size, nc, nodes.size))                 # (N, k, nc, M)
+    for cols, z in _shared_columns(dn):
+        if np.any(z != 0):
+            phi_s = phi_functions(nodes[None, :] * z[:, None], terms + 1)    # (N, M, T+2)
+            coef = powers_s * np.swapaxes(phi_s[..., 1:], -1, -2)           # (N, T+1, M)
+        else:
+            coef = still
+        w = w_all[..., pos[cols]].reshape(n, terms + 1, -1)                 # (N, T+1, nc m)
+        c_s[:, cols] = np.swapaxes((np.swapaxes(w, 1, 2) @ coef).reshape(
+            n, nc, cols.size, nodes.size), 1, 2)
     # where A, b or d vary within the step: the sub-interval's own block exponential
     varying = _varying_steps(h, scale, a1, a2, b1[..., noisy], b2[..., noisy], d1[:, noisy],
                              d2[:, noisy], np.sqrt(np.maximum(qa, qb)))
@@ -338,7 +371,7 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
             b2[varying][..., noisy], nodes, terms + 2,
             decay=(d1[varying][:, noisy], d2[varying][:, noisy]))
     q_cs = np.zeros_like(phi_b)
-    q_cs[:, :, noisy] = np.swapaxes((c_s * (wq * decay_s)[:, :, None, :]).sum(-1), 1, 2)
+    q_cs[:, :, noisy] = np.swapaxes((c_s @ (wq * decay_s)[..., None])[..., 0], 1, 2)
     if not white.size:
         q_cc = (c_s * wq[:, :, None, :]) @ np.swapaxes(c_s, -1, -2)
         return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, listed)
@@ -351,6 +384,24 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
         _varying_steps(h, scale, a1, a2))
     phi_b[:, :, white] = 0.0           # a white input has no memory (q_ss, q_cs stay 0)
     return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, listed)
+
+
+def _shared_columns(x: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The distinct columns of x (N, k) and where each occurs: [(indices, column)].
+
+    Work that depends on a state's decay only (the phi-functions of its
+    noise integral) is done once per distinct decay: Markov states of one
+    time constant share it.
+    """
+    groups: list[list[int]] = []
+    for j in range(x.shape[1]):       # a few distinct decays among a few tens of columns
+        for g in groups:
+            if np.array_equal(x[:, g[0]], x[:, j]):
+                g.append(j)
+                break
+        else:
+            groups.append([j])
+    return [(np.array(g), x[:, g[0]]) for g in groups]
 
 
 def _varying_steps(h, scale, a1, a2, b1=None, b2=None, d1=None, d2=None,

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["OUTPUTS", "Output", "output_names", "horizontal_covariance",
+__all__ = ["OUTPUTS", "Output", "output_names", "horizontal_covariance", "own_variance",
            "circular_error_probable", "output_sigma", "output_budget"]
 
 
@@ -161,6 +161,16 @@ def output_sigma(result, name: str) -> np.ndarray:
         return np.where(result.time > 0, cep / np.where(result.time > 0, result.time, 1), 0.0)
 
 
+def own_variance(result, at: int, k: int) -> np.ndarray:
+    """Each source's contribution to the variance of non-core state k at output
+    index ``at``, (S,): its own variance for the state's sources, zero for the
+    others (sensor states are driven by their own sources only). A block
+    source drives its states alone, so its share of each is the state's
+    whole variance."""
+    return np.array([(result.source_own_var[at, j] if s.size == 1 else result.state_var[at, k])
+                     if s.drives(k) else 0.0 for j, s in enumerate(result.sources)])
+
+
 def output_budget(result, name: str, at: int = -1, combine: np.ndarray | None = None
                   ) -> np.ndarray:
     """Each source's 1-sigma contribution to an output at output index ``at``, SI.
@@ -183,8 +193,7 @@ def output_budget(result, name: str, at: int = -1, combine: np.ndarray | None = 
         if k < nc:
             var = core_var[:, k]
         else:
-            own = np.array([s.index == k for s in result.sources])
-            var = combine @ np.where(own, result.source_own_var[at], 0.0)
+            var = combine @ own_variance(result, at, k)
         return np.sqrt(np.maximum(var, 0)) * _distance_scale(sub, out.scale)
     cov2 = horizontal_covariance(sub, core_var[:, 1], core_var[:, 0],
                                  combine @ result.source_latlon[at])

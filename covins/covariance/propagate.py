@@ -36,7 +36,7 @@ from threadpoolctl import threadpool_limits
 
 from covins.covariance._recursion import advance, advance_numpy
 from covins.covariance.discretize import GAUSS2, structured_step
-from covins.covariance.sources import Source, model_sources
+from covins.covariance.sources import Source, has_noise, model_sources
 from covins.models.alignment import alignment_maps, covariance_from_maps
 from covins.models.model import ErrorModel
 
@@ -113,10 +113,12 @@ def internal_grid(flight, times: np.ndarray, max_step: float, max_angle: float) 
 
 
 def _initial_state(model: ErrorModel, flight, sources):
-    """P0 (n x n) and each source's initial (P_cc, p_cs, p_ss).
+    """P0 (n x n), each single-state source's initial (P_cc, p_cs, p_ss) and
+    each block source's (P_cc (nc, nc), P_cs (nc, m), p_ss (m,)).
 
     A source j starts with sigma_j^2 sum_k w_k t_k t_k' (t_k = T_k e_j) over the
-    alignment maps, so the sources add up to P0 also for a random heading.
+    alignment maps, so the sources add up to P0 also for a random heading; a
+    block source with the sum of that over its states.
     """
     traj0 = flight.sample(np.array([0.0]))
     T, weights = alignment_maps(model, traj0)       # once: P0 and the sources share it
@@ -126,7 +128,14 @@ def _initial_state(model: ErrorModel, flight, sources):
     p_cc = np.zeros((S, nc, nc))
     p_cs = np.zeros((S, nc))
     p_ss = np.zeros(S)
+    blocks = []
     for i, src in enumerate(sources):
+        if src.kind == "block":
+            k = np.arange(src.index, src.index + src.size)
+            sigma2 = np.array([model.layout.states[j].sigma0 ** 2 for j in k])
+            t = T[:, :nc, k]                                       # (K, nc, m)
+            blocks.append((np.einsum("m,k,kim,kjm->ij", sigma2, weights, t, t),
+                           sigma2 * np.einsum("k,kim->im", weights, t), sigma2))
         if src.kind != "initial":
             continue
         sigma2 = model.layout.states[src.index].sigma0 ** 2
@@ -135,7 +144,7 @@ def _initial_state(model: ErrorModel, flight, sources):
         if src.index >= nc:
             p_cs[i] = sigma2 * weights @ t
             p_ss[i] = sigma2
-    return P0, p_cc, p_cs, p_ss
+    return P0, p_cc, p_cs, p_ss, blocks
 
 
 def _live_blocks(model: ErrorModel) -> ErrorModel:
@@ -212,9 +221,17 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     nc, n = model.n_core, model.layout.size
     ns = n - nc
     sources = model_sources(model, tilts_are_sources=model.alignment.mode == "none")
-    P0, src_cc, src_cs, src_ss = _initial_state(model, flight, sources)
-    src_state = np.array([s.index - nc if s.index >= nc else ns for s in sources], dtype=int)
-    src_noise = np.array([s.kind == "noise" for s in sources])
+    P0, src_cc, src_cs, src_ss, block_state = _initial_state(model, flight, sources)
+    # single-state sources go through the per-source kernel; a block source
+    # (kind "block") through the total's recursion on its block's slice of the
+    # step operators
+    single = np.array([i for i, s in enumerate(sources) if s.kind != "block"], dtype=int)
+    whole = [s for s in sources if s.kind == "block"]
+    whole_at = np.array([i for i, s in enumerate(sources) if s.kind == "block"], dtype=int)
+    one = [sources[i] for i in single]
+    src_cc, src_cs, src_ss = src_cc[single], src_cs[single], src_ss[single]
+    src_state = np.array([s.index - nc if s.index >= nc else ns for s in one], dtype=int)
+    src_noise = np.array([s.kind == "noise" for s in one], dtype=bool)
 
     p_cc, p_cs, p_ss = P0[:nc, :nc].copy(), P0[:nc, nc:].copy(), np.diag(P0)[nc:].copy()
     K, S = times.size, len(sources)
@@ -223,23 +240,30 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     b_core = np.empty((K, S, nc))
     b_latlon = np.empty((K, S))
     b_own = np.empty((K, S))
-    noise_states = np.array(sorted({s.index - nc for s in sources if s.kind == "noise"}),
-                            dtype=int)
+    block_noisy = [np.array([k - nc for k in range(b.index, b.index + b.size)
+                             if has_noise(model.layout.states[k])], dtype=int) for b in whole]
+    noise_states = np.array(sorted({s.index - nc for s in one if s.kind == "noise"}
+                                   .union(*(set(j.tolist()) for j in block_noisy))), dtype=int)
     noise_src = np.nonzero(src_noise)[0]                  # sources that are noises
     noise_j = src_state[noise_src]                        # their states (into s)
     noise_k = np.searchsorted(noise_states, noise_j)      # their slots in q_cc
+    block_slots = [np.searchsorted(noise_states, j) for j in block_noisy]
+    block_cols = [slice(b.index - nc, b.index - nc + b.size) for b in whole]
     white_states = np.array([k - nc for k, s in enumerate(model.layout.states)
                              if s.kind == "white" and k - nc in noise_states], dtype=int)
-    own_core = np.array([min(s.index, nc - 1) for s in sources], dtype=int)
+    own_core = np.array([min(s.index, nc - 1) for s in one], dtype=int)
     src = (src_cc, src_cs, src_ss, src_state, noise_src, noise_j, noise_k, own_core)
     kernel = advance if compiled else advance_numpy
 
     first = 0
     if record[0] == 0:          # output at t = 0: the initial state
         out_cc[0], out_ss[0] = p_cc, p_ss
-        b_core[0] = np.diagonal(src_cc, axis1=1, axis2=2)
-        b_latlon[0] = src_cc[:, 1, 0]
-        b_own[0] = np.where(src_state == ns, src_cc[np.arange(S), own_core, own_core], src_ss)
+        b_core[0, single] = np.diagonal(src_cc, axis1=1, axis2=2)
+        b_latlon[0, single] = src_cc[:, 1, 0]
+        b_own[0, single] = np.where(src_state == ns,
+                                    src_cc[np.arange(single.size), own_core, own_core], src_ss)
+        for i, (b_cc, _, b_ss) in zip(whole_at, block_state):
+            b_core[0, i], b_latlon[0, i], b_own[0, i] = np.diagonal(b_cc), b_cc[1, 0], b_ss.sum()
         first = 1
     steps = grid.size - 1
 
@@ -303,11 +327,21 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             sel = np.nonzero((record >= lo + 1) & (record <= hi))[0]
             sel = sel[sel >= first]
             rec_cc, rec_ss = np.empty((sel.size, nc, nc)), np.empty((sel.size, ns))
-            rec_diag, rec_ll, rec_own = (np.empty((sel.size, S, nc)), np.empty((sel.size, S)),
-                                         np.empty((sel.size, S)))
+            S1 = single.size
+            rec_diag, rec_ll, rec_own = (np.empty((sel.size, S1, nc)), np.empty((sel.size, S1)),
+                                         np.empty((sel.size, S1)))
             kernel(ops.phi_a, ops.phi_b, ops.phi_d, ops.q_cc, ops.q_cs, ops.q_ss,
                    (p_cc, p_cs, p_ss), src if budget else None,
                    (record[sel] - lo - 1, rec_cc, rec_ss, rec_diag, rec_ll, rec_own))
+            block_rec = []
+            for state, cols, slots in zip(block_state if budget else (), block_cols,
+                                          block_slots):
+                # a block source: the total's recursion with only its states
+                b_cc, b_ss = np.empty((sel.size, nc, nc)), np.empty((sel.size, cols.stop - cols.start))
+                kernel(ops.phi_a, ops.phi_b[:, :, cols], ops.phi_d[:, cols], ops.q_cc[:, slots],
+                       ops.q_cs[:, :, cols], ops.q_ss[:, cols], state, None,
+                       (record[sel] - lo - 1, b_cc, b_ss, None, None, None))
+                block_rec.append((b_cc, b_ss))
             if terms is not None:
                 dP, d_diag, d_ll = advance_responses(J, terms, ops.phi_a, inc,
                                                      record[sel] - lo - 1, G, S_aff)
@@ -320,7 +354,11 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
                 span = slice(sel[0], sel[-1] + 1)         # outputs are in time order
                 out_cc[span], out_ss[span] = rec_cc, rec_ss
                 if budget:
-                    b_core[span], b_latlon[span], b_own[span] = rec_diag, rec_ll, rec_own
+                    b_core[span, single], b_latlon[span, single] = rec_diag, rec_ll
+                    b_own[span, single] = rec_own
+                    for i, (b_cc, b_ss) in zip(whole_at, block_rec):
+                        b_core[span, i] = np.diagonal(b_cc, axis1=1, axis2=2)
+                        b_latlon[span, i], b_own[span, i] = b_cc[:, 1, 0], b_ss.sum(axis=1)
             if progress is not None:
                 progress(hi, steps)
     out_var = np.concatenate([np.diagonal(out_cc, axis1=1, axis2=2), out_ss], axis=1)

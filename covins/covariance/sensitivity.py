@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from covins.covariance.outputs import output_budget, resolve
+from covins.covariance.outputs import output_budget, own_variance, resolve
 from covins.errors import InputError
 
 __all__ = ["source_variances", "elasticities", "what_if", "Requirement", "Allocation",
@@ -150,14 +150,13 @@ def allocate(result, requirements, *, weights=None, costs=None, fixed=(),
     for req in requirements:
         out = resolve(req.output, result.model)
         at = req.at
-        core, latlon, own = source_variances(result, at)
+        core, latlon, _ = source_variances(result, at)
         nc = result.model.n_core
         rn = result.model.earth.radius + result.alt[at]
         re = rn * math.cos(result.lat[at])
         if out.kind == "state":
             k = result.model.layout.index(out.state)
-            col = core[:, k] if k < nc else np.where(
-                [s.index == k for s in result.sources], own, 0.0)
+            col = core[:, k] if k < nc else own_variance(result, at, k)
             factor = {"north": rn, "east": re}.get(out.scale, 1.0)
             cons.append((factor**2 * col / req.limit**2) @ v <= 1.0)   # scaled to O(1)
         elif out.kind == "radial":

@@ -176,12 +176,18 @@ class Block:
     group : str
         The source group budgets fold it into ("gyro drift", ...).
     states : tuple of ErrorState
+    one_source : bool
+        Budget the block as one source (its states' initial values and
+        noises together) instead of two per state: for states that mean
+        nothing one by one, such as the eigenstates of the sculling
+        fluctuation (:mod:`covins.vibration.sculling`).
     """
 
     type: BlockType
     name: str
     group: str
     states: tuple[ErrorState, ...]
+    one_source: bool = False
 
     def __post_init__(self) -> None:
         want = tuple(f"{self.name}.{s}" for s in self.type.suffixes)

@@ -377,7 +377,8 @@ def with_sculling(model, env, phases: str, diffusion_rate: float | None):
                           lambda drive: np.zeros((len(drive), 3, len(suffixes))),
                           "fluctuation of the sculling drift under random phases "
                           "(covins.vibration.sculling)")
-        blocks = blocks + (Block(btype, "vibration_sculling", "vibration", tuple(states)),)
+        blocks = blocks + (Block(btype, "vibration_sculling", "vibration", tuple(states),
+                                  one_source=True),)
     return dataclasses.replace(model, blocks=blocks, vibration_sculling=terms)
 
 
