@@ -129,10 +129,12 @@ class StepOperators:
     q_ss : (N, n_s)
     q_cs : (N, n_c, n_s)
     q_cc : (N, k, n_c, n_c)
-        Only for the states listed in ``noisy``: q_cc[:, k] belongs to state
-        ``noisy[k]``.
+        Per noise slot: q_cc[:, k] is the sum over the states ``slots[k]``
+        (by default one slot per state of ``noisy``, in its order).
     noisy : ndarray of int
         Indices (into s) of the states with noise.
+    slots : tuple of ndarray of int
+        The states (into s) of each q_cc slot.
     """
 
     phi_a: np.ndarray
@@ -142,6 +144,7 @@ class StepOperators:
     q_cs: np.ndarray
     q_cc: np.ndarray
     noisy: np.ndarray
+    slots: tuple = ()
 
 
 def _balancing(omega_a: np.ndarray) -> np.ndarray:
@@ -194,7 +197,8 @@ def _taylor_terms(omega_a: np.ndarray, scale: np.ndarray) -> int:
     return k
 
 
-def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepOperators:
+def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=(),
+                    together=()) -> StepOperators:
     """Phi and Qd over N steps of lengths h from F at the two Gauss points.
 
     Parameters
@@ -215,6 +219,10 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
         Which non-core states are white noises entering the core (kind
         ``white``: x_j = w_j itself, through the coupling column b_j); they
         have no memory (phi_b[:, j] = 0, q_ss = q_cs = 0) and only a q_cc.
+    together : sequence of arrays of int
+        Groups of noisy, non-white states whose q_cc is wanted only summed
+        (a block budgeted as one source): one slot each, after the slots of
+        the other states (one per state, in ``noisy`` order).
 
     Notes
     -----
@@ -316,12 +324,6 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     phi_a = np.einsum("i,nijk->njk", inv_fact[:terms + 1], powers)
     phi_1 = np.einsum("i,nijk->njk", inv_fact[1:terms + 2], powers)
     phi_b = phi_1 @ omega_b       # exact for the still columns; decaying ones follow
-    w_all = powers @ omega_b[:, None, :, special]    # (N, terms + 1, nc, k): Omega_a^i omega_b
-    for cols, z in _shared_columns(delta[:, decaying]):   # one phi-function per distinct decay
-        phis = phi_functions(z, terms + 1)[:, 1:terms + 2]                # (N, terms + 1)
-        w = w_all[..., np.searchsorted(special, decaying[cols])]          # (N, terms + 1, nc, m)
-        phi_b[:, :, decaying[cols]] = (phis[:, None, :] @ w.reshape(n, terms + 1, -1)
-                                       ).reshape(n, nc, cols.size)
     phi_d = np.exp(delta)
 
     dn = delta[:, noisy]                                            # (N, k)
@@ -347,21 +349,33 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
     # the response c(s) to an impulse a fraction 1 - s before the step's end,
     # c(s) = sum_i s^(i+1) phi_{i+1}(s delta) Omega_a^i omega_b; q_cs and q_cc are
     # polynomial integrals in s, exact with terms + 2 Gauss-Legendre nodes
-    pos = np.searchsorted(special, noisy)
-    # coef[n, i, m] = s_m^(i+1) phi_{i+1}(s_m delta): 1/(i+1)! where delta = 0, one per
-    # distinct decay column (the Markov states of one time constant share it)
+    # coef[n, i, m] = s_m^(i+1) phi_{i+1}(s_m delta): 1/(i+1)! where delta = 0
     powers_s = nodes[None, :] ** np.arange(1, terms + 2)[:, None]   # (T+1, M)
     still = powers_s * inv_fact[1:terms + 2, None]
     c_s = np.empty((n, noisy.size, nc, nodes.size))                 # (N, k, nc, M)
-    for cols, z in _shared_columns(dn):
-        if np.any(z != 0):
+    # per distinct decay (the Markov states of one time constant share it):
+    # w_i = Omega_a^i omega_b of its columns, the decaying ones' phi_b
+    # sum_i w_i phi_{i+1}(delta) and the noisy ones' c(s) = sum_i coef_i(s) w_i
+    # (w_i[:, j])' = omega_b[:, j]' (Omega_a^i)': one product for all the columns
+    powers_t = np.transpose(powers, (0, 3, 1, 2)).reshape(n, nc, -1)       # (N, nc, (T+1) nc)
+    w_all = (np.swapaxes(omega_b[:, :, special], 1, 2) @ powers_t).reshape(
+        n, special.size, terms + 1, nc)                                      # (N, k, T+1, nc)
+    for cols, z in _shared_columns(delta[:, special]):
+        idx, w = special[cols], w_all[:, cols]
+        moving = bool(np.any(z != 0))
+        if moving:
+            phis = phi_functions(z, terms + 1)[:, 1:terms + 2]               # (N, T+1)
+            phi_b[:, :, idx] = np.swapaxes((phis[:, None, None, :] @ w)[:, :, 0], 1, 2)
+        mine = np.isin(idx, noisy)
+        if not mine.any():
+            continue
+        if moving:
             phi_s = phi_functions(nodes[None, :] * z[:, None], terms + 1)    # (N, M, T+2)
             coef = powers_s * np.swapaxes(phi_s[..., 1:], -1, -2)           # (N, T+1, M)
         else:
-            coef = still
-        w = w_all[..., pos[cols]].reshape(n, terms + 1, -1)                 # (N, T+1, nc m)
-        c_s[:, cols] = np.swapaxes((np.swapaxes(w, 1, 2) @ coef).reshape(
-            n, nc, cols.size, nodes.size), 1, 2)
+            coef = np.broadcast_to(still, (n,) + still.shape)
+        c_s[:, np.searchsorted(noisy, idx[mine])] = \
+            np.swapaxes(w[:, mine], -1, -2) @ coef[:, None]                 # (N, m, nc, M)
     # where A, b or d vary within the step: the sub-interval's own block exponential
     varying = _varying_steps(h, scale, a1, a2, b1[..., noisy], b2[..., noisy], d1[:, noisy],
                              d2[:, noisy], np.sqrt(np.maximum(qa, qb)))
@@ -372,18 +386,26 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=()) -> StepO
             decay=(d1[varying][:, noisy], d2[varying][:, noisy]))
     q_cs = np.zeros_like(phi_b)
     q_cs[:, :, noisy] = np.swapaxes((c_s @ (wq * decay_s)[..., None])[..., 0], 1, 2)
+    together = [np.asarray(g, dtype=int) for g in together]
+    alone = np.setdiff1d(listed, np.concatenate([np.zeros(0, int)] + together))
+    q_cc = np.empty((n, alone.size + len(together), nc, nc))
+    rows = np.searchsorted(noisy, np.intersect1d(alone, noisy))
+    q_cc[:, np.searchsorted(alone, noisy[rows])] = \
+        (c_s[:, rows] * wq[:, rows, None, :]) @ np.swapaxes(c_s[:, rows], -1, -2)
+    for g, states in enumerate(together):        # sum_j int q_j c_j c_j': one product
+        rows = np.searchsorted(noisy, states)
+        c = np.swapaxes(c_s[:, rows], 1, 2).reshape(n, nc, -1)             # (N, nc, m M)
+        q_cc[:, alone.size + g] = (c * wq[:, rows].reshape(n, 1, -1)) @ np.swapaxes(c, 1, 2)
+    slots = tuple(np.array([j]) for j in alone) + tuple(together)
     if not white.size:
-        q_cc = (c_s * wq[:, :, None, :]) @ np.swapaxes(c_s, -1, -2)
-        return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, listed)
-    q_cc = np.empty((n, listed.size, nc, nc))
-    q_cc[:, np.searchsorted(listed, noisy)] = (c_s * wq[:, :, None, :]) @ np.swapaxes(c_s, -1, -2)
+        return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, listed, slots)
     qa, qb = q1[:, white], q2[:, white]
     wq_white = weights * (qa[..., None] + (qb - qa)[..., None] * frac) * h[:, None, None]
-    q_cc[:, np.searchsorted(listed, white)] = _white_noise_integral(
+    q_cc[:, np.searchsorted(alone, white)] = _white_noise_integral(
         powers, inv_fact, b1[:, :, white], b2[:, :, white], nodes, frac, wq_white, h, a1, a2,
         _varying_steps(h, scale, a1, a2))
     phi_b[:, :, white] = 0.0           # a white input has no memory (q_ss, q_cs stay 0)
-    return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, listed)
+    return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, listed, slots)
 
 
 def _shared_columns(x: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -246,8 +246,14 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
                                    .union(*(set(j.tolist()) for j in block_noisy))), dtype=int)
     noise_src = np.nonzero(src_noise)[0]                  # sources that are noises
     noise_j = src_state[noise_src]                        # their states (into s)
-    noise_k = np.searchsorted(noise_states, noise_j)      # their slots in q_cc
-    block_slots = [np.searchsorted(noise_states, j) for j in block_noisy]
+    # q_cc slots: one per noisy state outside the blocks, then one per block with noise
+    together = [j for j in block_noisy if j.size]
+    alone = np.setdiff1d(noise_states, np.concatenate([np.zeros(0, int)] + together))
+    noise_k = np.searchsorted(alone, noise_j)             # their slots in q_cc
+    block_slots, k = [], alone.size
+    for j in block_noisy:
+        block_slots.append(np.arange(k, k + (j.size > 0)))
+        k += j.size > 0
     block_cols = [slice(b.index - nc, b.index - nc + b.size) for b in whole]
     white_states = np.array([k - nc for k, s in enumerate(model.layout.states)
                              if s.kind == "white" and k - nc in noise_states], dtype=int)
@@ -301,7 +307,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             m2 = replace(m2, coupling=m2.coupling + s2 + sculling_columns(model, d2))
         ops = structured_step(h, m1.core, m2.core, m1.coupling, m2.coupling, m1.decay,
                               m2.decay, m1.noise[:, nc:], m2.noise[:, nc:], noise_states,
-                              white=white_states)
+                              white=white_states, together=together)
         if model.vibration_tones is not None:   # fixed phases: the oscillatory terms
             from covins.vibration.oscillatory import fixed_phase_step
 
