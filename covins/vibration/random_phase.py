@@ -174,8 +174,23 @@ def _pair_weights(env, a: int, b: int, gamma: float, phase: float) -> dict[float
     return W
 
 
+_last_terms: list = [None, None]          # (model, terms) of the last call
+
+
 def random_phase_terms(model) -> RandomPhaseTerms | None:
-    """The oscillatory terms of a model with random-phase vibration (None without)."""
+    """The oscillatory terms of a model with random-phase vibration (None without).
+
+    The propagator asks for them once per chunk of steps: the last model's
+    terms are kept (models are immutable)."""
+    cached, terms = _last_terms
+    if cached is model:
+        return terms
+    terms = _random_phase_terms(model)
+    _last_terms[:] = [model, terms]
+    return terms
+
+
+def _random_phase_terms(model) -> RandomPhaseTerms | None:
     env = getattr(model, "vibration_random", None)
     if env is None:
         return None

@@ -352,14 +352,18 @@ def sculling_columns(model, drive) -> np.ndarray:
     terms = model.vibration_sculling
     layout, nc = model.layout, model.n_core
     out = np.zeros((len(drive), nc, layout.size - nc))
-    present = [k for k, t in enumerate(terms.targets) if t in layout]
+    where = {name: i for i, name in enumerate(layout.names)}
+    present = [k for k, t in enumerate(terms.targets) if t in where]
     if not present:
         return out
-    cols = np.array([layout.index(terms.targets[k]) - nc for k in present])
+    cols = np.array([where[terms.targets[k]] - nc for k in present])
     fhat = np.concatenate([np.ones((len(drive), 1)), drive.f_s / G0], axis=1)   # (N, 4)
-    w = np.einsum("np,tpm->ntm", fhat, terms.weights[present])                  # (N, T, 3)
-    contribution = -np.einsum("nij,ntj->nit", drive.c_sn, w)                    # (N, 3, T)
-    np.add.at(out, (slice(None), slice(3, 6), cols), contribution)
+    weights = terms.weights[present]                                            # (T, 4, 3)
+    w = (fhat @ np.swapaxes(weights, 0, 1).reshape(4, -1)).reshape(len(drive), -1, 3)
+    contribution = -(drive.c_sn @ np.swapaxes(w, 1, 2))                         # (N, 3, T)
+    # a target can appear once per diffusion group: sum its terms
+    targets, which = np.unique(cols, return_inverse=True)
+    out[:, 3:6, targets] = contribution @ (which.reshape(-1)[:, None] == np.arange(targets.size))
     return out
 
 
@@ -460,7 +464,8 @@ def _independent_mean_sculling(model, drives, cores, dt) -> tuple[np.ndarray, np
          for d in drives]
     slope = (B[1] - B[0])[:, 6:9] / dt[:, None, None, None]                 # (N, 3, 3, m)
     for o, d, A, Bb in zip(out, drives, cores, B):
-        X = np.einsum("nij,njam->niam", A[:, 6:9, 3:9], Bb[:, 3:9]) - slope  # (N, 3, axis, m)
+        n = len(d)
+        X = (A[:, 6:9, 3:9] @ Bb[:, 3:9].reshape(n, 6, 3 * m)).reshape(n, 3, 3, m) - slope
         skew = _skew(np.moveaxis(d.c_sn, 2, 1))                               # [C e_b x] (N, b, 3, 3)
-        o[:, 3:6, terms.affected] = -2 * np.einsum("b,nbij,njbm->nim", w, skew, X)
+        o[:, 3:6, terms.affected] = -2 * sum(w[b] * (skew[:, b] @ X[:, :, b]) for b in range(3))
     return out[0], out[1]
