@@ -127,7 +127,10 @@ def test_budget_of_the_oscillatory_terms_adds_up_to_the_total(at_rest):
 
 
 def test_compiled_response_recursion_equals_its_python_loop(at_rest):
-    """The numba kernel and the same function run as Python give the same result."""
+    """The numba kernel and the same function run as Python give the same
+    result, to 1e-13 of each array's largest entry: the kernel may
+    reassociate its sums (fastmath reassoc), which moves an entry that is a
+    near-cancellation by rounding of the terms, not of itself."""
     flight, base = at_rest
     from covins.vibration.random_phase import random_phase_terms, weight_matrices
 
@@ -153,8 +156,8 @@ def test_compiled_response_recursion_equals_its_python_loop(at_rest):
         rp._advance_compiled = saved
     assert _advance_loop is not None
     for a, b in zip(compiled, python):
-        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-300)
-    np.testing.assert_allclose(J1, J2, rtol=1e-13)
+        assert np.abs(a - b).max() <= 1e-13 * np.abs(b).max()
+    assert np.abs(J1 - J2).max() <= 1e-13 * np.abs(J2).max()
 
 
 # -- inside a coordinated turn ---------------------------------------------------------
