@@ -27,7 +27,7 @@ from covins.covariance.propagate import propagate
 from covins.study import load_study
 from covins.vibration import load_environment, with_vibration
 from covins.vibration.environment import ToneEnvironment
-from covins.vibration.random_phase import _advance_loop, advance_responses
+from covins.vibration.random_phase import advance_responses
 
 SOURCES = ('sources.only=["gyro g^2-sensitivity", "gyro g-sensitivity", '
            '"accelerometer scale factor", "accelerometer misalignment"]')
@@ -126,38 +126,48 @@ def test_budget_of_the_oscillatory_terms_adds_up_to_the_total(at_rest):
                                rtol=1e-10, atol=1e-30)
 
 
-def test_compiled_response_recursion_equals_its_python_loop(at_rest):
-    """The numba kernel and the same function run as Python give the same
-    result, to 1e-13 of each array's largest entry: the kernel may
-    reassociate its sums (fastmath reassoc), which moves an entry that is a
-    near-cancellation by rounding of the terms, not of itself."""
-    flight, base = at_rest
-    from covins.vibration.random_phase import random_phase_terms, weight_matrices
+def test_segment_form_of_the_responses_equals_their_step_recursion():
+    """The responses as y + Phi H per segment (covins.vibration.random_phase
+    ChunkResponses) against the step recursion they telescope,
+    J <- Phi J + y(t1) - Phi y(t0), stepped one by one with its quadratic
+    form J G J^T at every record: 40 steps of the C-130A flight across the
+    start of its turn to 180 (the roll-in and the turn: two phase boundaries,
+    where the one-sided y jumps),
+    random transitions, a nonzero J at the start; every entry the same to
+    1e-12 of its array's largest, J at the end too."""
+    from covins.vibration.random_phase import (chunk_responses, random_phase_terms,
+                                               slaved_responses, weight_matrices)
 
-    model = with_vibration(base, _two_tones(), "uniform", core=False)
+    _, base, flight, env = _turn_with_one_tone()
+    model = with_vibration(base, env, "uniform", core=False)
     terms = random_phase_terms(model)
-    rng = np.random.default_rng(1)
-    T, nc, M = 6, model.n_core, terms.n_columns
-    phi = np.eye(nc) + 1e-3 * rng.normal(size=(T, nc, nc))
-    forcing = (rng.normal(size=(T, 2, 4, nc, 3 * terms.affected.size + 3)),
-               np.exp(1j * rng.uniform(0, 6, (T, terms.frequencies.size))),
-               np.exp(1j * rng.uniform(0, 6, (T, terms.frequencies.size))))
-    G, S = weight_matrices(terms, rng.uniform(0.5, 1.0, terms.affected.size))
-    record = np.array([1, 3, 5])
-    J1, J2 = rng.normal(size=(nc, 2 * M)), None
-    J2 = J1.copy()
-    compiled = advance_responses(J1, terms, phi, forcing, record, G, S)
-    import covins.vibration.random_phase as rp
-
-    saved, rp._advance_compiled = rp._advance_compiled, None
-    try:
-        python = advance_responses(J2, terms, phi, forcing, record, G, S)
-    finally:
-        rp._advance_compiled = saved
-    assert _advance_loop is not None
-    for a, b in zip(compiled, python):
-        assert np.abs(a - b).max() <= 1e-13 * np.abs(b).max()
-    assert np.abs(J1 - J2).max() <= 1e-13 * np.abs(J2).max()
+    boundary = min(p.t0 for p in flight.phases if p.t0 > 10.0)
+    t0 = boundary - 20.0 + np.arange(40) * 1.0
+    h = np.ones(40)
+    rng = np.random.default_rng(7)
+    nc, M2 = model.n_core, 2 * terms.n_columns
+    phi = np.eye(nc) + 0.05 * rng.normal(size=(40, nc, nc))
+    weights = weight_matrices(terms, rng.uniform(0.5, 1.0, terms.affected.size))
+    G = weights.G
+    record = np.array([0, 3, 19, 20, 21, 33, 39])
+    y, inverse = slaved_responses(model, terms, flight, t0, h)
+    assert np.any(inverse[1:40] != inverse[40:79])          # the chunk crosses a boundary
+    J0 = 1e-3 * np.abs(y).max() * rng.normal(size=(nc, M2))
+    J, reference, per_ref = J0.copy(), [], []
+    for k in range(40):
+        J = phi[k] @ J + y[inverse[40 + k]] - phi[k] @ y[inverse[k]]
+        if k in record:
+            Y = J @ G
+            reference.append(Y @ J.T)
+            per_ref.append([np.sum(Y[:, c] * J[:, c], axis=1) for c in weights.columns])
+    chunk = chunk_responses(model, terms, flight, t0, h, phi, record, weights)
+    J_seg = J0.copy()
+    dP, per, _ = advance_responses(J_seg, terms, chunk, weights)
+    reference, per_ref = np.array(reference), np.array(per_ref)
+    assert chunk.starts.size == 3                        # the roll-in and the turn
+    assert np.abs(dP - reference).max() <= 1e-12 * np.abs(reference).max()
+    assert np.abs(per - per_ref).max() <= 1e-12 * np.abs(per_ref).max()
+    assert np.abs(J_seg - J).max() <= 1e-12 * np.abs(J).max()
 
 
 # -- inside a coordinated turn ---------------------------------------------------------

@@ -275,13 +275,13 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
 
     # random-phase vibration: the expected covariance of the oscillatory terms,
     # carried by unit responses beside the recursion (covins.vibration.random_phase)
-    from covins.vibration.random_phase import (advance_responses, random_phase_terms,
-                                               unit_forcing, weight_matrices)
+    from covins.vibration.random_phase import (advance_responses, chunk_responses,
+                                               random_phase_terms, weight_matrices)
 
     terms = random_phase_terms(model)
     if terms is not None:
         J = np.zeros((nc, 2 * terms.n_columns))
-        G, S_aff = weight_matrices(terms, p_ss[terms.affected])
+        weights = weight_matrices(terms, p_ss[terms.affected])
         src_of = {int(j): i for i, j in enumerate(src_state) if not src_noise[i]}
         aff_src = np.array([src_of.get(int(j), -1) for j in terms.affected])
 
@@ -313,10 +313,11 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
 
             phi_a, phi_b = fixed_phase_step(model, flight, t0, h, ops.phi_a, ops.phi_b)
             ops = replace(ops, phi_a=phi_a, phi_b=phi_b)
-        inc = None
+        responses = None
         if terms is not None:
-            inc = unit_forcing(model, terms, flight, t0, h, ops.phi_a)
-        return hi, ops, inc
+            local = record[(record >= lo + 1) & (record <= hi)] - lo - 1
+            responses = chunk_responses(model, terms, flight, t0, h, ops.phi_a, local, weights)
+        return hi, ops, responses
 
     # discretisation (numpy, vectorised) of the next chunk runs in a worker thread
     # while the recursion of this one runs here: numpy and the kernel release the GIL
@@ -325,7 +326,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(max_workers=2) as pool:
         pending = [pool.submit(discretise, lo) for lo in range(0, steps, chunk)[:2]]
         for lo in range(0, steps, chunk):
-            hi, ops, inc = pending.pop(0).result()
+            hi, ops, responses = pending.pop(0).result()
             ahead = lo + 2 * chunk
             if ahead < steps:
                 pending.append(pool.submit(discretise, ahead))
@@ -349,8 +350,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
                        (record[sel] - lo - 1, b_cc, b_ss, None, None, None))
                 block_rec.append((b_cc, b_ss))
             if terms is not None:
-                dP, d_diag, d_ll = advance_responses(J, terms, ops.phi_a, inc,
-                                                     record[sel] - lo - 1, G, S_aff)
+                dP, d_diag, d_ll = advance_responses(J, terms, responses, weights)
                 rec_cc += dP
                 if budget:
                     has = aff_src >= 0

@@ -46,8 +46,11 @@ harmonics' phases independent and uniform:
 
 This is exact when the affected sensor coefficients are random constants,
 as in the seed's model (a Markov coefficient is refused). The unit responses
-are stepped at the same steps as everything else, in the end-point form of
-:func:`unit_forcing` (exact also where C_s^n turns within a step). With
+follow the end-point form of fixed phases (exact also where C_s^n turns
+within a step): J = y + Phi H, y the slowly varying particular solution and
+H a homogeneous transient that changes only where a flight phase starts
+(:class:`ChunkResponses`); the part of the quadratic form in y alone is
+free of the phasors, so no response is stepped one step at a time. With
 diffusing phases the same expression is used: the phase wander over the
 response time 1 / nu of a tone changes it by a relative O(s2 / nu) (1e-4 for
 the seed's wander at 51 Hz) of a term that is itself ~1e-4 of the vibration
@@ -61,6 +64,7 @@ in docs/vibration.md (8.5e-6 of the position sigmas after 1 s, 1.6e-8 after
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,14 +72,10 @@ import numpy as np
 from covins.errors import InputError
 from covins.models.blocks import unit_force_columns
 
-try:  # numba compiles the response recursion; without it the Python loop runs
-    from numba import njit
-except ImportError:  # pragma: no cover
-    njit = None
 from covins.vibration.rectification import PAIRS
 
-__all__ = ["RandomPhaseTerms", "random_phase_terms", "unit_forcing", "advance_responses",
-           "weight_matrices"]
+__all__ = ["RandomPhaseTerms", "ResponseWeights", "ChunkResponses", "random_phase_terms",
+           "slaved_responses", "chunk_responses", "advance_responses", "weight_matrices"]
 
 _LINEAR_IN_F = ("gyro_g", "accel_scale_factor", "accel_misalignment")
 
@@ -131,9 +131,59 @@ class RandomPhaseTerms:
         """The linear then the product frequencies, rad/s."""
         return np.concatenate([self.linear_omega, self.pair_omega])
 
+    @property
+    def column_states(self) -> np.ndarray:
+        """The affected state (index into ``affected``) of each column of
+        [Re | Im] (2 M,): the j of (a, j), then gyro i's D."""
+        live = [j for _, j in self.live]
+        states = np.concatenate([np.tile(live, self.linear_omega.size),
+                                 np.tile(self.g2[self.gyros], self.pair_omega.size)])
+        return np.tile(states, 2).astype(np.int64)
+
+    @functools.cached_property
+    def forcing_layout(self) -> tuple[np.ndarray, np.ndarray]:
+        """The forcing columns w that drive a response, grouped by state, and
+        the bounds: state j's are ``w[bounds[j]:bounds[j + 1]]``."""
+        m = self.affected.size
+        w = sorted({a * m + j for a, j in self.live} | {3 * m + g for g in self.gyros},
+                   key=lambda c: (self._forcing_state(c), c))
+        counts = np.bincount([self._forcing_state(c) for c in w], minlength=m)
+        return np.array(w, dtype=np.int64), np.concatenate([[0], np.cumsum(counts)])
+
+    def _forcing_state(self, w: int) -> int:
+        m = self.affected.size
+        return int(self.g2[w - 3 * m]) if w >= 3 * m else w % m
+
+    @functools.cached_property
+    def phasor_map(self) -> np.ndarray:
+        """U (2 F, 4 n_w, 2 M): the responses' slaved parts from the forcing terms.
+
+        With X (n_c, 4 n_w) the X_q of :func:`_slaved_terms` at the forcing
+        columns of ``forcing_layout`` (column 4 w + q) and
+        e(t) = [cos nu_f t | sin nu_f t] over the F ``frequencies``,
+
+            y(t) = X (e(t) . U),
+
+        [Re | Im] of y_c = X_q[:, w_c] e^{j nu_f t} / (j nu_f)^(q+1) summed over
+        q, for the column c at (frequency f, forcing column w)."""
+        freq, col = self.column_maps()
+        M, F = freq.size, self.frequencies.size
+        w, _ = self.forcing_layout
+        where = {int(x): i for i, x in enumerate(w)}
+        pos = np.array([where[int(x)] for x in col], dtype=np.int64)
+        coef = 1.0 / (1j * self.frequencies[:, None]) ** np.arange(1, 5)        # (F, 4)
+        U = np.zeros((2, F, w.size, 4, 2, M))             # (cos|sin, f, w, q, Re|Im, c)
+        c = np.arange(M)
+        # c e^{j nu t} = (Re c cos - Im c sin) + j (Re c sin + Im c cos)
+        U[0, freq, pos, :, 0, c] = coef[freq].real
+        U[1, freq, pos, :, 0, c] = -coef[freq].imag
+        U[0, freq, pos, :, 1, c] = coef[freq].imag
+        U[1, freq, pos, :, 1, c] = coef[freq].real
+        return U.reshape(2 * F, 4 * w.size, 2 * M)
+
     def column_maps(self) -> tuple[np.ndarray, np.ndarray]:
         """Per unit-response column: its frequency (index into ``frequencies``)
-        and its forcing column (index into the w of :func:`unit_forcing`)."""
+        and its forcing column (index into the w of :func:`forcing_columns`)."""
         m, K1, K2 = self.affected.size, self.linear_omega.size, self.pair_omega.size
         live, gyros = self.live, self.gyros
         freq = np.concatenate([np.repeat(np.arange(K1), len(live)),
@@ -268,119 +318,162 @@ def _slaved_terms(A, dA, b, db, d2b) -> np.ndarray:
     ], axis=1)
 
 
-def unit_forcing(model, terms: RandomPhaseTerms, flight, t0, h, phi_a):
-    """What the recursion needs to form each step's increment of the unit responses.
+def _slaved_points(model, terms: RandomPhaseTerms, flight, t0, h):
+    """X (P, n_c, 4 n_w) of :attr:`RandomPhaseTerms.phasor_map` at the
+    distinct (flight phase, time) points of the step ends, their times and,
+    for each step's start (first N) and end (last N), its point.
 
-    Over a step from t0 to t1 = t0 + h, a unit response of frequency nu and
-    forcing column b(t) advances exactly as
+    X_q (:func:`_slaved_terms`) from b, b', b'', A, A' at the step ends from
+    the step's own flight phase
+    (:func:`covins.vibration.oscillatory.step_end_derivatives`)."""
+    from covins.vibration.oscillatory import step_end_derivatives
 
-        J(t1) = e^{A h} J(t0) + y(t1) - e^{A h} y(t0),   y = p(t) e^{j nu t},
+    (b, db, d2b, A, dA), inverse = step_end_derivatives(
+        model, flight, t0, h, lambda d, t: forcing_columns(model, terms, d))
+    w, _ = terms.forcing_layout
+    X = _slaved_terms(A, dA, b, db, d2b)[..., w]                       # (P, 4, nc, n_w)
+    t = np.empty(X.shape[0])
+    t[inverse] = np.concatenate([t0, t0 + h])
+    return np.transpose(X, (0, 2, 3, 1)).reshape(X.shape[0], X.shape[2], -1), t, inverse
 
-    y the slowly varying particular solution, p = sum_q X_q / (j nu)^q
-    (:func:`_slaved_terms`), with b, b', b'', A, A' at the step ends from the
-    step's own flight phase (:func:`covins.vibration.oscillatory.step_end_derivatives`):
-    exact also where C_s^n and fbar turn within the step. With A and b
-    constant it is the closed form (j nu I - A)^{-1} (e^{j nu h} I - e^{A h}) b e^{j nu t0}.
-    The real X_q serve every frequency sharing b; the compiled recursion
-    combines them with the weights (j nu)^-q.
+
+def _phasors(terms: RandomPhaseTerms, t: np.ndarray) -> np.ndarray:
+    """e(t) = [cos nu_f t | sin nu_f t] (len(t), 2 F)."""
+    x = terms.frequencies[None, :] * t[:, None]
+    return np.concatenate([np.cos(x), np.sin(x)], axis=1)
+
+
+def slaved_responses(model, terms: RandomPhaseTerms, flight, t0, h):
+    """The slowly varying particular solution y = p(t) e^{j nu t} of every unit
+    response at the step ends.
+
+    p = sum_q X_q / (j nu)^q (:func:`_slaved_terms`): the real X_q serve every
+    frequency sharing a forcing column (:attr:`RandomPhaseTerms.phasor_map`).
 
     Returns
     -------
-    BC : ndarray (N, 2, 4, n_c, w)
-        X_q(t1) and e^{A h} X_q(t0).
-    phase0, phase1 : ndarray (N, F) complex
-        e^{j nu t0} and e^{j nu t1} for the F distinct frequencies.
+    y : ndarray (P, n_c, 2 M)
+        [Re | Im] of y at the P distinct (flight phase, time) points.
+    inverse : ndarray (2 N,)
+        Point of each step's start (first N) and end (last N).
     """
-    from covins.vibration.oscillatory import step_end_derivatives
+    X, t, inverse = _slaved_points(model, terms, flight, t0, h)
+    return _responses_at(terms, X, t), inverse
 
+
+def _responses_at(terms: RandomPhaseTerms, X: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """y = X (e(t) . U) at a few points: (P, n_c, 2 M)."""
+    U = terms.phasor_map
+    Ut = (_phasors(terms, t) @ U.reshape(U.shape[0], -1)).reshape(t.size, *U.shape[1:])
+    return X @ Ut
+
+
+@dataclass(frozen=True)
+class ChunkResponses:
+    """The unit responses over a chunk of steps, ready for the quadratic form.
+
+    Within a flight phase y (:func:`slaved_responses`) is one function of
+    time, the same at the end of a step as at the start of the next, so the
+    step recursion J(t1) = Phi J(t0) + y(t1) - Phi y(t0) (exact for the
+    step's forcing, :func:`covins.vibration.oscillatory.slaved_response`)
+    telescopes: from the start t_e of a *segment* (the chunk's first step,
+    and every step that starts a new flight phase, where the one-sided y jumps)
+
+        J(t) = y(t) + Phi(t, t_e) H_e,    H_e = J(t_e) - y(t_e+).
+
+    With y = X (e(t) . U) (:attr:`RandomPhaseTerms.phasor_map`) the part of
+    the quadratic form in y alone is phase-free: the weights G couple only
+    columns of one frequency, whose phasors e^{j nu t} cancel, so
+
+        y G y^T = X Omega X^T,    Omega = U0^T G U0 (U0 = e(0) . U, constant),
+
+    one small product per record and state. Only H_e needs the previous
+    chunk; everything here is formed for all records at once.
+
+    Attributes
+    ----------
+    starts : ndarray (S,)
+        First step of each segment.
+    y_first, y_last : ndarray (S, n_c, 2 M)
+        y at each segment's start and end.
+    transition : ndarray (S, n_c, n_c)
+        Phi over each segment.
+    segment : ndarray (R,)
+        The segment of each record.
+    phi : ndarray (R, n_c, n_c)
+        Phi(t_r, t_e) from the record's segment start.
+    X : ndarray (R, n_c, 4 n_w)
+        The slaved terms at the records.
+    phasors : ndarray (R, 2 F)
+        e(t) at the records.
+    yy : ndarray (R, n_c, n_c)
+        y G y^T.
+    yy_diag : ndarray (R, m, n_c)
+        Each affected state's share of its diagonal.
+    yy_latlon : ndarray (R, m)
+        ... of its element (1, 0).
+    """
+
+    starts: np.ndarray
+    y_first: np.ndarray
+    y_last: np.ndarray
+    transition: np.ndarray
+    segment: np.ndarray
+    phi: np.ndarray
+    X: np.ndarray
+    phasors: np.ndarray
+    yy: np.ndarray
+    yy_diag: np.ndarray
+    yy_latlon: np.ndarray
+
+
+def chunk_responses(model, terms: RandomPhaseTerms, flight, t0, h, phi_a, record,
+                    weights: ResponseWeights) -> ChunkResponses:
+    """The :class:`ChunkResponses` of the steps t0, h (transitions phi_a) with
+    outputs after the local steps ``record`` (increasing)."""
+    X, t, inverse = _slaved_points(model, terms, flight, t0, h)
     n = t0.size
-    (b, db, d2b, A, dA), inverse = step_end_derivatives(
-        model, flight, t0, h, lambda d, t: forcing_columns(model, terms, d))
-    X = _slaved_terms(A, dA, b, db, d2b)
-    BC = np.empty((n, 2) + X.shape[1:])
-    BC[:, 0] = X[inverse[n:]]
-    BC[:, 1] = phi_a[:, None] @ X[inverse[:n]]
-    nus = terms.frequencies
-    phase0 = np.exp(1j * nus[None, :] * t0[:, None])
-    # e^{j nu t1} as e^{j nu t0} e^{j nu h}: the relative phase stays accurate at large nu t0
-    return BC, phase0, phase0 * np.exp(1j * nus[None, :] * h[:, None])
+    start_pt, end_pt = inverse[:n], inverse[n:]
+    starts = np.concatenate([[0], 1 + np.nonzero(start_pt[1:] != end_pt[:-1])[0]])
+    ends = np.concatenate([starts[1:] - 1, [n - 1]])
+    # Phi from each segment's start: a running product (9 x 9 per step)
+    cumulative = np.empty_like(phi_a)
+    first = np.zeros(n, dtype=bool)
+    first[starts] = True
+    for k in range(n):
+        cumulative[k] = phi_a[k] if first[k] else phi_a[k] @ cumulative[k - 1]
+    record = np.asarray(record, dtype=int)
+    X_rec = X[end_pt[record]]                                          # (R, nc, 4 n_w)
+    R, nc = X_rec.shape[:2]
+    m = len(weights.omega)
+    yy = np.zeros((R, nc, nc))
+    yy_diag, yy_latlon = np.empty((R, m, nc)), np.empty((R, m))
+    for j, (cols, omega) in enumerate(zip(weights.forcing, weights.omega)):
+        x = X_rec[:, :, cols]
+        q = (x.reshape(-1, x.shape[-1]) @ omega).reshape(x.shape)
+        yy += q @ np.swapaxes(x, 1, 2)
+        yy_diag[:, j] = np.einsum("rik,rik->ri", q, x)
+        yy_latlon[:, j] = np.einsum("rk,rk->r", q[:, 1], x[:, 0])
+    points = np.concatenate([start_pt[starts], end_pt[ends]])
+    y = _responses_at(terms, X[points], t[points])
+    return ChunkResponses(starts, y[:starts.size], y[starts.size:], cumulative[ends],
+                          np.searchsorted(starts, record, side="right") - 1, cumulative[record],
+                          X_rec, _phasors(terms, t[end_pt[record]]), yy, yy_diag, yy_latlon)
 
 
-def _advance_loop(J, phi_a, BC, phase0, phase1, coef_re, coef_im, freq_of, col_of, record,
-                  g_ptr, g_idx, g_val, state_of, dP, per, latlon):
-    """The unit-response recursion, with the quadratic form at the records.
+def advance_responses(J: np.ndarray, terms: RandomPhaseTerms, chunk: ChunkResponses,
+                      weights: ResponseWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Carry the unit responses J (n_c, 2 M) through a chunk in place and return
+    the oscillatory terms' expected covariance at its records.
 
-    J (n_c, 2 M) = [Re | Im] of the M complex unit responses. Step s:
-    inc_c = phase1[s, f] sum_n c_fn BC[s, 0, n, :, w] - phase0[s, f] sum_n c_fn BC[s, 1, n, :, w]
-    (f, w = freq_of[c], col_of[c]; :func:`unit_forcing`), J <- phi_a[s] J + inc.
-    After step record[r]: Y = J G (G symmetric, CSR), dP[r] = Y J^T, and per
-    state j its columns' share of the diagonal and of element (1, 0).
-    """
-    n, M2 = J.shape
-    M = M2 // 2
-    tmp = np.empty_like(J)
-    Y = np.empty_like(J)
-    r = 0
-    for s in range(phi_a.shape[0]):
-        for c in range(M):
-            f, w = freq_of[c], col_of[c]
-            p1r, p1i = phase1[s, f].real, phase1[s, f].imag
-            p0r, p0i = phase0[s, f].real, phase0[s, f].imag
-            for i in range(n):
-                br = bi = cr = ci = 0.0
-                for k in range(4):
-                    b, d = BC[s, 0, k, i, w], BC[s, 1, k, i, w]
-                    br += coef_re[f, k] * b
-                    bi += coef_im[f, k] * b
-                    cr += coef_re[f, k] * d
-                    ci += coef_im[f, k] * d
-                tmp[i, c] = p1r * br - p1i * bi - (p0r * cr - p0i * ci)
-                tmp[i, M + c] = p1r * bi + p1i * br - (p0r * ci + p0i * cr)
-        for i in range(n):
-            for k in range(n):
-                a = phi_a[s, i, k]
-                for c in range(M2):
-                    tmp[i, c] += a * J[k, c]
-        J[:, :] = tmp
-        while r < record.size and record[r] == s:
-            for i in range(n):
-                for c in range(M2):
-                    acc = 0.0
-                    for p in range(g_ptr[c], g_ptr[c + 1]):
-                        acc += g_val[p] * J[i, g_idx[p]]
-                    Y[i, c] = acc
-            for i in range(n):
-                for l in range(i + 1):
-                    acc = 0.0
-                    for c in range(M2):
-                        acc += Y[i, c] * J[l, c]
-                    dP[r, i, l] = acc
-                    dP[r, l, i] = acc
-            per[r, :, :] = 0.0
-            latlon[r, :] = 0.0
-            for c in range(M2):
-                j = state_of[c]
-                for i in range(n):
-                    per[r, j, i] += Y[i, c] * J[i, c]
-                latlon[r, j] += Y[1, c] * J[0, c]
-            r += 1
+    Per affected state j (columns c_j, weights G_j), with J = y + Phi H
+    (:class:`ChunkResponses`),
 
+        J_j G_j J_j^T = y_j G_j y_j^T + B_j Phi^T + Phi B_j^T,
+        B_j = y_j G_j H_j^T + Phi (H_j G_j H_j^T) / 2,
 
-# reassociation lets LLVM vectorise the row-by-column sums (0.67 of the time,
-# the same to 5e-15 of the largest entry)
-_advance_compiled = (njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})(_advance_loop)
-                     if njit is not None else None)
-
-
-def advance_responses(J: np.ndarray, terms: RandomPhaseTerms, phi_a: np.ndarray, forcing,
-                      record: np.ndarray, G, S: np.ndarray):
-    """Step the unit responses J through a chunk in place and return the
-    oscillatory terms' expected covariance after the local steps ``record``.
-
-    J is kept real, (n_c, 2 M) = [Re J | Im J]: phi_a is real, so the two
-    parts advance alike. The recursion is compiled by numba (a loop is
-    unavoidable: each step needs the last); at each record it forms the
-    quadratic form X G X^T of :func:`weight_matrices`.
+    and y G H^T = X (e(t) . (U Z)), Z = G H^T: a few small products per record;
+    the responses themselves are formed only at the segment ends.
 
     Returns
     -------
@@ -390,18 +483,57 @@ def advance_responses(J: np.ndarray, terms: RandomPhaseTerms, phi_a: np.ndarray,
     per_state_latlon : ndarray (R, m)
         ... to cov(lat, lon) (core rows 1, 0).
     """
-    BC, phase0, phase1 = forcing
-    R, nc, m = record.size, J.shape[0], S.shape[1]
-    dP, per, latlon = np.empty((R, nc, nc)), np.empty((R, m, nc)), np.empty((R, m))
-    coef = 1.0 / (1j * terms.frequencies[:, None]) ** np.arange(1, 5)
-    freq_of, col_of = terms.column_maps()
-    state_of = np.argmax(S, axis=1).astype(np.int64)
-    kernel = _advance_compiled or _advance_loop
-    kernel(J, np.ascontiguousarray(phi_a), BC, phase0, phase1, coef.real.copy(),
-           coef.imag.copy(), freq_of, col_of, np.asarray(record, dtype=np.int64),
-           G.indptr.astype(np.int64), G.indices.astype(np.int64), G.data, state_of,
-           dP, per, latlon)
+    dP, per, latlon = chunk.yy.copy(), chunk.yy_diag.copy(), chunk.yy_latlon.copy()
+    nc = J.shape[0]
+    U = terms.phasor_map
+    for s in range(chunk.starts.size):
+        H = J - chunk.y_first[s]
+        rows = np.nonzero(chunk.segment == s)[0]
+        if rows.size:
+            span = slice(rows[0], rows[-1] + 1)                  # records are in time order
+            phi, X = chunk.phi[span], chunk.X[span]
+            Z = weights.G @ H.T                                              # (2M, nc)
+            T = (U.reshape(-1, U.shape[-1]) @ Z).reshape(U.shape[0], -1)     # (2F, 4 n_w nc)
+            K = (chunk.phasors[span] @ T).reshape(-1, U.shape[1], nc)        # (R, 4 n_w, nc)
+            B_total = np.zeros_like(phi)
+            for j, (cols, block, G_j) in enumerate(zip(weights.forcing, weights.columns,
+                                                       weights.blocks)):
+                H_j = H[:, block]
+                B = (X[:, :, cols] @ K[:, cols]
+                     + 0.5 * (phi.reshape(-1, nc) @ (H_j @ G_j @ H_j.T)).reshape(phi.shape))
+                per[span, j] += 2 * np.einsum("rik,rik->ri", B, phi)
+                latlon[span, j] += (np.einsum("rk,rk->r", B[:, 1], phi[:, 0])
+                                    + np.einsum("rk,rk->r", phi[:, 1], B[:, 0]))
+                B_total += B
+            BP = B_total @ np.swapaxes(phi, 1, 2)
+            dP[span] += BP + np.swapaxes(BP, 1, 2)
+        J[:] = chunk.y_last[s] + chunk.transition[s] @ H
     return dP, per, latlon
+
+
+@dataclass(frozen=True)
+class ResponseWeights:
+    """The phase-moment weights of the responses, state by state.
+
+    Attributes
+    ----------
+    G : scipy.sparse.csr_matrix (2 M, 2 M)
+        The real quadratic form on [Re J | Im J] (:func:`weight_matrices`).
+    columns : list of ndarray
+        Each affected state's columns of J.
+    blocks : list of ndarray
+        G on them (dense; G couples no two states: they are independent).
+    forcing : list of ndarray
+        Each state's columns of the slaved terms X (:attr:`RandomPhaseTerms.phasor_map`).
+    omega : list of ndarray
+        Omega = U0^T G U0 on them (:class:`ChunkResponses`).
+    """
+
+    G: object
+    columns: list
+    blocks: list
+    forcing: list
+    omega: list
 
 
 def weight_matrices(terms: RandomPhaseTerms, p_affected: np.ndarray):
@@ -413,9 +545,7 @@ def weight_matrices(terms: RandomPhaseTerms, p_affected: np.ndarray):
 
     Returns
     -------
-    G : scipy.sparse.csr_matrix (2 M, 2 M)
-    S : ndarray (2 M, m)
-        Indicator of the state each column multiplies (for the budget).
+    ResponseWeights
     """
     from scipy import sparse
 
@@ -423,11 +553,9 @@ def weight_matrices(terms: RandomPhaseTerms, p_affected: np.ndarray):
     M = terms.n_columns
     live, gyros = terms.live, terms.gyros
     H = sparse.lil_matrix((M, M), dtype=complex)
-    S = np.zeros((2 * M, m))
     index = {aj: i for i, aj in enumerate(live)}
     for k in range(K1):
         for (a, j), c in index.items():
-            S[[k * len(live) + c, M + k * len(live) + c], j] = 1.0
             for b in range(3):
                 w = terms.linear_weight[k, a, b]
                 if w != 0 and (b, j) in index:
@@ -436,7 +564,15 @@ def weight_matrices(terms: RandomPhaseTerms, p_affected: np.ndarray):
         for n, g in enumerate(gyros):
             c = K1 * len(live) + k * len(gyros) + n
             H[c, c] = 2 * p_affected[terms.g2[g]] * terms.pair_weight[g, k]
-            S[[c, M + c], terms.g2[g]] = 1.0
     H = H.tocsr()
     G = sparse.bmat([[H.real, H.imag], [-H.imag, H.real]], format="csr")
-    return G, S
+    states = terms.column_states
+    columns = [np.nonzero(states == j)[0] for j in range(m)]
+    U0 = _phasors(terms, np.zeros(1)) @ terms.phasor_map.reshape(
+        terms.phasor_map.shape[0], -1)
+    U0 = U0.reshape(terms.phasor_map.shape[1:])                        # (4 n_w, 2M)
+    omega = U0 @ (G @ U0.T)
+    _, bounds = terms.forcing_layout
+    forcing = [np.arange(4 * a, 4 * b) for a, b in zip(bounds[:-1], bounds[1:])]
+    return ResponseWeights(G, columns, [G[c][:, c].toarray() for c in columns], forcing,
+                           [omega[np.ix_(f, f)] for f in forcing])
