@@ -1,4 +1,4 @@
-"""The compiled covariance recursion equals its numpy twin (STYLE.md habit 7)."""
+"""The compiled covariance recursion and noise moments equal their numpy twins (STYLE.md habit 7)."""
 
 from __future__ import annotations
 
@@ -33,3 +33,28 @@ def test_kernel_and_twin_give_the_same_budget(both):
         a, b = getattr(twin, name), getattr(kernel, name)
         scale = np.abs(a).max(axis=0, keepdims=True) + 1e-300
         assert np.max(np.abs(a - b) / scale) < 1e-12, name
+
+
+def test_compiled_noise_moments_equal_their_numpy_twin():
+    """covins.covariance._noise_moments: the kernel (fastmath reassociation)
+    and the numpy form give the same q_cs and q_cc to 1e-13 of each array's
+    largest entry, with steps whose responses are given (the sub-interval
+    forms) and states summed into one slot."""
+    from covins.covariance._noise_moments import noise_moments, noise_moments_numpy
+
+    rng = np.random.default_rng(3)
+    n, kept, terms, nc, nodes = 40, 8, 10, 9, 7
+    w = rng.normal(size=(n, kept, terms, nc))
+    coef = rng.normal(size=(n, 3, terms, nodes))
+    column = np.array([0, 2, 3, 5, 6, 7])
+    group = np.array([0, 1, 1, 2, 0, 2])
+    override = np.full(n, -1)
+    override[[4, 17, 30]] = np.arange(3)
+    c_override = rng.normal(size=(3, column.size, nc, nodes))
+    u, v = rng.uniform(size=(2, n, column.size, nodes))
+    slot = np.array([0, 1, 2, 2, 2, 3])
+    ours = noise_moments(w, column, coef, group, override, c_override, u, v, slot, 4)
+    twin = noise_moments_numpy(w, column, coef, group, override, c_override, u, v, slot, 4)
+    for a, b in zip(ours, twin):
+        assert a.shape == b.shape
+        assert np.abs(a - b).max() <= 1e-13 * np.abs(b).max()

@@ -31,6 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm, matrix_balance
 
+from covins.covariance._noise_moments import noise_moments
+
 __all__ = ["van_loan", "phi_functions", "GAUSS2", "StepOperators", "structured_step"]
 
 #: Two-point Gauss-Legendre nodes on [0, 1].
@@ -352,50 +354,52 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=(),
     # coef[n, i, m] = s_m^(i+1) phi_{i+1}(s_m delta): 1/(i+1)! where delta = 0
     powers_s = nodes[None, :] ** np.arange(1, terms + 2)[:, None]   # (T+1, M)
     still = powers_s * inv_fact[1:terms + 2, None]
-    c_s = np.empty((n, noisy.size, nc, nodes.size))                 # (N, k, nc, M)
     # per distinct decay (the Markov states of one time constant share it):
     # w_i = Omega_a^i omega_b of its columns, the decaying ones' phi_b
     # sum_i w_i phi_{i+1}(delta) and the noisy ones' c(s) = sum_i coef_i(s) w_i
     # (w_i[:, j])' = omega_b[:, j]' (Omega_a^i)': one product for all the columns
     powers_t = np.transpose(powers, (0, 3, 1, 2)).reshape(n, nc, -1)       # (N, nc, (T+1) nc)
     w_all = (np.swapaxes(omega_b[:, :, special], 1, 2) @ powers_t).reshape(
-        n, special.size, terms + 1, nc)                                      # (N, k, T+1, nc)
-    for cols, z in _shared_columns(delta[:, special]):
-        idx, w = special[cols], w_all[:, cols]
+        n, special.size, terms + 1, nc)                                      # (N, K, T+1, nc)
+    groups = _shared_columns(delta[:, special])
+    coef = np.empty((n, len(groups), terms + 1, nodes.size))                 # (N, G, T+1, M)
+    group = np.empty(special.size, dtype=int)
+    for g, (cols, z) in enumerate(groups):
+        idx = special[cols]
+        group[cols] = g
         moving = bool(np.any(z != 0))
         if moving:
             phis = phi_functions(z, terms + 1)[:, 1:terms + 2]               # (N, T+1)
-            phi_b[:, :, idx] = np.swapaxes((phis[:, None, None, :] @ w)[:, :, 0], 1, 2)
-        mine = np.isin(idx, noisy)
-        if not mine.any():
+            phi_b[:, :, idx] = np.swapaxes((phis[:, None, None, :] @ w_all[:, cols])[:, :, 0],
+                                           1, 2)
+        if not np.isin(idx, noisy).any():
             continue
         if moving:
             phi_s = phi_functions(nodes[None, :] * z[:, None], terms + 1)    # (N, M, T+2)
-            coef = powers_s * np.swapaxes(phi_s[..., 1:], -1, -2)           # (N, T+1, M)
+            coef[:, g] = powers_s * np.swapaxes(phi_s[..., 1:], -1, -2)     # (N, T+1, M)
         else:
-            coef = np.broadcast_to(still, (n,) + still.shape)
-        c_s[:, np.searchsorted(noisy, idx[mine])] = \
-            np.swapaxes(w[:, mine], -1, -2) @ coef[:, None]                 # (N, m, nc, M)
+            coef[:, g] = still
     # where A, b or d vary within the step: the sub-interval's own block exponential
     varying = _varying_steps(h, scale, a1, a2, b1[..., noisy], b2[..., noisy], d1[:, noisy],
                              d2[:, noisy], np.sqrt(np.maximum(qa, qb)))
+    override = np.full(n, -1)
+    override[varying] = np.arange(varying.size)
+    c_varying = np.zeros((0, noisy.size, nc, nodes.size))
     if varying.size:
-        c_s[varying] = _partial_responses(
+        c_varying = _partial_responses(
             h[varying], a1[varying], a2[varying], b1[varying][..., noisy],
             b2[varying][..., noisy], nodes, terms + 2,
             decay=(d1[varying][:, noisy], d2[varying][:, noisy]))
-    q_cs = np.zeros_like(phi_b)
-    q_cs[:, :, noisy] = np.swapaxes((c_s @ (wq * decay_s)[..., None])[..., 0], 1, 2)
     together = [np.asarray(g, dtype=int) for g in together]
     alone = np.setdiff1d(listed, np.concatenate([np.zeros(0, int)] + together))
-    q_cc = np.empty((n, alone.size + len(together), nc, nc))
-    rows = np.searchsorted(noisy, np.intersect1d(alone, noisy))
-    q_cc[:, np.searchsorted(alone, noisy[rows])] = \
-        (c_s[:, rows] * wq[:, rows, None, :]) @ np.swapaxes(c_s[:, rows], -1, -2)
-    for g, states in enumerate(together):        # sum_j int q_j c_j c_j': one product
-        rows = np.searchsorted(noisy, states)
-        c = np.swapaxes(c_s[:, rows], 1, 2).reshape(n, nc, -1)             # (N, nc, m M)
-        q_cc[:, alone.size + g] = (c * wq[:, rows].reshape(n, 1, -1)) @ np.swapaxes(c, 1, 2)
+    slot = np.searchsorted(alone, noisy)
+    for g, states in enumerate(together):        # sum_j int q_j c_j c_j': one slot
+        slot[np.searchsorted(noisy, states)] = alone.size + g
+    column = np.searchsorted(special, noisy)
+    q_cs_noisy, q_cc = noise_moments(w_all, column, coef, group[column], override, c_varying,
+                                     wq, wq * decay_s, slot, alone.size + len(together))
+    q_cs = np.zeros_like(phi_b)
+    q_cs[:, :, noisy] = q_cs_noisy
     slots = tuple(np.array([j]) for j in alone) + tuple(together)
     if not white.size:
         return StepOperators(phi_a, phi_b, phi_d, q_ss, q_cs, q_cc, listed, slots)
