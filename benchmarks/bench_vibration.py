@@ -1,12 +1,15 @@
 """Benchmark: the exact covariance of the vibration studies.
 
 Prints the median time of `vibration-15min` (at rest, 15 min, 1 s output)
-and `c130a-vibration` (the whole flight, 1 s output) for each phase model,
-and, as the baseline, the seed's cost: 1.5 CPU s per mission second per run
-for its sinusoidal series on a CDC Cyber 74 (20 runs). For fixed phases it
-also times the model without the vibration in the core's f^n x tilt coupling
-(``vibration_core=False``: the sensor columns' oscillation only), in the
-same run, to show what the sculling terms cost.
+and `c130a-vibration` (the whole flight, 1 s output) for each phase model;
+as the baseline measured in the same run, the same study without vibration
+(``vibration.model = "none"``: the same flight, steps and sources), timed
+alternately with it, and the median of the per-pair ratios (steadier than
+either time on a shared machine); and the seed's cost, 1.5 CPU s per mission
+second per run for its sinusoidal series on a CDC Cyber 74 (20 runs). For
+fixed phases it also times the model without the vibration in the core's
+f^n x tilt coupling (``vibration_core=False``: the sensor columns'
+oscillation only), to show what the sculling terms cost.
 
     python benchmarks/bench_vibration.py [--repeats 3] [--phases fixed]
 """
@@ -16,7 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from _timing import median_time
+from _timing import median_time, paired_times
 
 from covins.study import load_study, run_study
 
@@ -30,10 +33,12 @@ def main() -> None:
     for name, seconds in (("vibration-15min", 900.0), ("c130a-vibration", 28950.5)):
         for phases in args.phases:
             study = load_study(name, [f'vibration.phases="{phases}"'])
-            t = median_time(lambda: run_study(study), args.repeats)  # noqa: B023
+            bare_study = load_study(name, ['vibration.model="none"'])
+            t, t0, ratio = paired_times(lambda: run_study(study),        # noqa: B023
+                                        lambda: run_study(bare_study), args.repeats)  # noqa: B023
             seed = 1.5 * seconds * 20
-            print(f"{name:16s} {phases:9s} {t:7.3f} s   (seed, 20 runs: {seed:9,.0f} CPU s;"
-                  f" ratio {seed / t:,.0f}x)")
+            print(f"{name:16s} {phases:9s} {t:7.3f} s   (no vibration {t0:6.3f} s, ratio"
+                  f" {ratio:5.2f}; seed, 20 runs: {seed:9,.0f} CPU s, {seed / t:,.0f}x)")
             if phases == "fixed":
                 bare = dataclasses.replace(study, model=dataclasses.replace(
                     study.model, vibration_core=False))

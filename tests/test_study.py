@@ -80,6 +80,20 @@ def test_elasticities_are_variance_shares_and_sum_to_one(short_run):
     assert e.sum() == pytest.approx(1.0, rel=1e-6)
 
 
+def test_elasticity_of_an_output_no_source_reaches_is_nan_without_a_warning():
+    """At rest without vibration, from zero errors, the g^2 terms see only the
+    vertical g (their products need two axes): every output is zero and its
+    logarithm has no derivative."""
+    import warnings
+
+    study = load_study("vibration-15min", ['vibration.model="none"'])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = run_study(study)
+    assert all(math.isnan(result.elasticity[s][name]) and result.final[name] == 0.0
+               for s in result.elasticity for name in study.outputs)
+
+
 @pytest.mark.parametrize("source, scale", [("gyro_drift.z", 2.0), ("accel_bias", 0.5),
                                            ("gravity", 2.0)])
 def test_what_if_equals_re_propagating_a_rescaled_model(short_run, source, scale):

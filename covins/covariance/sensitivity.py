@@ -52,7 +52,10 @@ def _output_from(result, name: str, at: int, v: np.ndarray) -> np.ndarray:
 
 
 def elasticities(result, names, at: int = -1) -> np.ndarray:
-    """d ln(output) / d ln(sigma_j) for every source j and output, shape (S, outputs)."""
+    """d ln(output) / d ln(sigma_j) for every source j and output, shape (S, outputs).
+
+    NaN for an output that is zero (no source reaches it: its logarithm has
+    no derivative)."""
     S = len(result.sources)
     out = np.empty((S, len(names)))
     for o, name in enumerate(names):
@@ -66,7 +69,8 @@ def elasticities(result, names, at: int = -1) -> np.ndarray:
         else:
             total = _output_from(result, name, at, np.ones(S)) ** 2
             one = np.eye(S)
-            out[:, o] = (_output_from(result, name, at, one) ** 2) / total
+            out[:, o] = np.divide(_output_from(result, name, at, one) ** 2, total,
+                                  out=np.full(S, np.nan), where=total > 0)
     return out
 
 
