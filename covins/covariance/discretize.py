@@ -363,15 +363,16 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=(),
         n, special.size, terms + 1, nc)                                      # (N, K, T+1, nc)
     groups = _shared_columns(delta[:, special])
     coef = np.empty((n, len(groups), terms + 1, nodes.size))                 # (N, G, T+1, M)
+    phis = np.empty((n, len(groups), terms + 1))                             # phi_{i+1}(delta)
     group = np.empty(special.size, dtype=int)
+    moving_cols = []
     for g, (cols, z) in enumerate(groups):
         idx = special[cols]
         group[cols] = g
         moving = bool(np.any(z != 0))
         if moving:
-            phis = phi_functions(z, terms + 1)[:, 1:terms + 2]               # (N, T+1)
-            phi_b[:, :, idx] = np.swapaxes((phis[:, None, None, :] @ w_all[:, cols])[:, :, 0],
-                                           1, 2)
+            phis[:, g] = phi_functions(z, terms + 1)[:, 1:terms + 2]
+            moving_cols.append(cols)
         if not np.isin(idx, noisy).any():
             continue
         if moving:
@@ -379,6 +380,10 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=(),
             coef[:, g] = powers_s * np.swapaxes(phi_s[..., 1:], -1, -2)     # (N, T+1, M)
         else:
             coef[:, g] = still
+    if moving_cols:                   # the decaying columns' phi_b, all in one product
+        cols = np.concatenate(moving_cols)
+        phi_b[:, :, special[cols]] = np.einsum("nki,nkia->nak", phis[:, group[cols]],
+                                               w_all[:, cols])
     # where A, b or d vary within the step: the sub-interval's own block exponential
     varying = _varying_steps(h, scale, a1, a2, b1[..., noisy], b2[..., noisy], d1[:, noisy],
                              d2[:, noisy], np.sqrt(np.maximum(qa, qb)))

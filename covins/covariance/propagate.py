@@ -166,7 +166,7 @@ def _in_full_layout(result: CovarianceResult, model: ErrorModel) -> CovarianceRe
 
 
 def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
-              max_angle: float = 0.05, budget: bool = True, chunk: int = 512,
+              max_angle: float = 0.05, budget: bool = True, chunk: int = 1024,
               progress=None, compiled: bool = True) -> CovarianceResult:
     """Propagate the covariance of ``model`` along ``flight``, reporting at ``times``.
 
@@ -187,7 +187,10 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     budget : bool
         Also propagate every source separately.
     chunk : int
-        Steps discretised at once (memory vs speed).
+        Steps discretised at once (memory vs speed: each numpy call has a
+        fixed cost, so fewer, longer chunks are faster until the arrays leave
+        the cache; on the vibration studies 1024 against 512 takes 0.8 of
+        the time, on c130a-total the same within noise).
     progress : callable, optional
         Called as progress(done_steps, total_steps).
     compiled : bool
