@@ -71,8 +71,12 @@ import numpy as np
 
 from covins.errors import InputError
 from covins.models.blocks import unit_force_columns
-
 from covins.vibration.rectification import PAIRS
+
+try:  # numba compiles the running product; without it the Python loop runs
+    from numba import njit
+except ImportError:  # pragma: no cover
+    njit = None
 
 __all__ = ["RandomPhaseTerms", "ResponseWeights", "ChunkResponses", "random_phase_terms",
            "slaved_responses", "chunk_responses", "advance_responses", "weight_matrices"]
@@ -427,6 +431,28 @@ class ChunkResponses:
     yy_latlon: np.ndarray
 
 
+def _running_products_loop(phi, first):
+    """Phi from each segment's start: out[k] = phi[k] ... phi[e] (e the last
+    step with first[e] at or before k); a recursion, 9 x 9 per step."""
+    n, nc = phi.shape[0], phi.shape[1]
+    out = np.empty_like(phi)
+    for k in range(n):
+        if first[k]:
+            out[k] = phi[k]
+            continue
+        for i in range(nc):
+            for j in range(nc):
+                acc = 0.0
+                for m in range(nc):
+                    acc += phi[k, i, m] * out[k - 1, m, j]
+                out[k, i, j] = acc
+    return out
+
+
+_running_products = (njit(cache=True, nogil=True)(_running_products_loop) if njit is not None
+                     else _running_products_loop)
+
+
 def chunk_responses(model, terms: RandomPhaseTerms, flight, t0, h, phi_a, record,
                     weights: ResponseWeights) -> ChunkResponses:
     """The :class:`ChunkResponses` of the steps t0, h (transitions phi_a) with
@@ -436,12 +462,9 @@ def chunk_responses(model, terms: RandomPhaseTerms, flight, t0, h, phi_a, record
     start_pt, end_pt = inverse[:n], inverse[n:]
     starts = np.concatenate([[0], 1 + np.nonzero(start_pt[1:] != end_pt[:-1])[0]])
     ends = np.concatenate([starts[1:] - 1, [n - 1]])
-    # Phi from each segment's start: a running product (9 x 9 per step)
-    cumulative = np.empty_like(phi_a)
     first = np.zeros(n, dtype=bool)
     first[starts] = True
-    for k in range(n):
-        cumulative[k] = phi_a[k] if first[k] else phi_a[k] @ cumulative[k - 1]
+    cumulative = _running_products(np.ascontiguousarray(phi_a), first)
     record = np.asarray(record, dtype=int)
     X_rec = X[end_pt[record]]                                          # (R, nc, 4 n_w)
     R, nc = X_rec.shape[:2]
