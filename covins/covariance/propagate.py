@@ -264,7 +264,6 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     src = (src_cc, src_cs, src_ss, src_state, noise_src, noise_j, noise_k, own_core)
     kernel = advance if compiled else advance_numpy
 
-    first = 0
     if record[0] == 0:          # output at t = 0: the initial state
         out_cc[0], out_ss[0] = p_cc, p_ss
         b_core[0, single] = np.diagonal(src_cc, axis1=1, axis2=2)
@@ -273,7 +272,6 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
                                     src_cc[np.arange(single.size), own_core, own_core], src_ss)
         for i, (b_cc, _, b_ss) in zip(whole_at, block_state):
             b_core[0, i], b_latlon[0, i], b_own[0, i] = np.diagonal(b_cc), b_cc[1, 0], b_ss.sum()
-        first = 1
     steps = grid.size - 1
 
     # random-phase vibration: the expected covariance of the oscillatory terms,
@@ -287,6 +285,11 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         weights = weight_matrices(terms, p_ss[terms.affected])
         src_of = {int(j): i for i, j in enumerate(src_state) if not src_noise[i]}
         aff_src = np.array([src_of.get(int(j), -1) for j in terms.affected])
+
+    def outputs_in(lo: int, hi: int) -> np.ndarray:
+        """The outputs recorded within steps lo..hi - 1 (after local step record - lo - 1;
+        an output at t = 0 is the initial state, recorded above)."""
+        return np.nonzero((record >= lo + 1) & (record <= hi))[0]
 
     def discretise(lo: int):
         hi = min(steps, lo + chunk)
@@ -318,8 +321,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             ops = replace(ops, phi_a=phi_a, phi_b=phi_b)
         responses = None
         if terms is not None:
-            local = record[(record >= lo + 1) & (record <= hi)] - lo - 1
-            responses = chunk_responses(model, terms, flight, t0, h, ops.phi_a, local, weights)
+            responses = chunk_responses(model, terms, flight, t0, h, ops.phi_a,
+                                        record[outputs_in(lo, hi)] - lo - 1, weights)
         return hi, ops, responses
 
     # discretisation (numpy, vectorised) of the next chunk runs in a worker thread
@@ -333,9 +336,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             ahead = lo + 2 * chunk
             if ahead < steps:
                 pending.append(pool.submit(discretise, ahead))
-            # outputs recorded after local step i of this chunk
-            sel = np.nonzero((record >= lo + 1) & (record <= hi))[0]
-            sel = sel[sel >= first]
+            sel = outputs_in(lo, hi)
             rec_cc, rec_ss = np.empty((sel.size, nc, nc)), np.empty((sel.size, ns))
             S1 = single.size
             rec_diag, rec_ll, rec_own = (np.empty((sel.size, S1, nc)), np.empty((sel.size, S1)),
