@@ -4,6 +4,9 @@ Measured in one run (medians of --repeats, after one warm-up call that also
 compiles the numba kernel):
 
 - covins.propagate, total covariance only, and with the full per-source budget;
+- the whole `c130a-total` study (run_study: the propagation with budget, every
+  output at every second, CEP included, the budget, elasticity and what-if
+  tables), what ``covins run c130a-total`` computes before writing files;
 - baseline (a), the straightforward implementation: a dense 100 x 100 Van Loan
   expm (scipy.linalg.expm) per 1 s step, P = Phi P Phi' + Qd, and the budget by
   re-running the whole propagation once per source; timed on the first 600
@@ -27,6 +30,7 @@ from covins.covariance.discretize import van_loan
 from covins.covariance.propagate import propagate
 from covins.models import initial_covariance, load_model
 from covins.profile import fly, load_mission
+from covins.study import load_study, run_study
 
 
 
@@ -73,6 +77,8 @@ def main() -> None:
     del warm
     t_total = median_time(lambda: propagate(model, flight, times, budget=False), args.repeats)
     t_budget = median_time(lambda: propagate(model, flight, times, budget=True), args.repeats)
+    study = load_study("c130a-total")
+    t_study = median_time(lambda: run_study(study), args.repeats)
     result = propagate(model, flight, times, budget=True)
     n_steps, n_sources = result.steps, len(result.sources)
     probe = 600
@@ -85,6 +91,7 @@ def main() -> None:
           f"{times.size:,d} outputs at 1 s, {n_steps:,d} internal steps, {n_sources} sources")
     print(f"  covins propagate, total only:        {t_total:8.2f} s (median of {args.repeats})")
     print(f"  covins propagate, with full budget:  {t_budget:8.2f} s")
+    print(f"  the c130a-total study (run_study):   {t_study:8.2f} s")
     print(f"  (a) dense Van Loan expm per step:    {dense_total:8.1f} s "
           f"({t_dense * 1e3:.2f} ms/step x {n_steps:,d} steps, from {probe} steps)")
     print(f"  (a) with budget by re-running:       {dense_budget:8.1f} s (x {1 + n_sources} runs)")

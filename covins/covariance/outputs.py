@@ -111,7 +111,9 @@ def circular_error_probable(cov2: np.ndarray) -> np.ndarray:
     0.5887 (sigma_1 + sigma_2). The integrand is smooth and periodic, so the
     trapezoidal rule on 256 points is exact to rounding for axis ratios up to
     about 1:20; beyond 1:1000 the error is that of a line, 0.6745 sigma_1.
-    A circular error gives CEP = sigma sqrt(2 ln 2) = 1.1774 sigma.
+    The integrand is even and of period pi, so the 256 points are 65 distinct
+    ones on [0, pi/2] (the ends with half weight). A circular error gives
+    CEP = sigma sqrt(2 ln 2) = 1.1774 sigma.
     """
     cov2 = np.asarray(cov2, dtype=float)
     lam = np.linalg.eigvalsh(cov2)                          # ascending
@@ -122,23 +124,27 @@ def circular_error_probable(cov2: np.ndarray) -> np.ndarray:
     out[line] = 0.6744897501960817 * s1[line]
     ok = (s1 > 0) & ~line
     a1, a2 = s1[ok][:, None], s2[ok][:, None]
-    theta = np.linspace(0, 2 * np.pi, 256, endpoint=False)[None, :]
+    theta = np.linspace(0, np.pi / 2, 65)[None, :]
+    weight = np.full(65, 1.0 / 64)
+    weight[[0, -1]] = 0.5 / 64                               # the mean over the period
     a = np.cos(theta) ** 2 / a1**2 + np.sin(theta) ** 2 / a2**2
     norm = (a1 * a2)[:, 0]
     c = 0.5887 * (a1 + a2)[:, 0]
     lo, hi = 0.5 * a2[:, 0], 1.5 * a1[:, 0]
     for _ in range(50):
         e = np.exp(-a * (c * c)[:, None] / 2)
-        p = np.mean((1 - e) / a, axis=1) / norm - 0.5
-        dp = c * np.mean(e, axis=1) / norm
+        p = ((1 - e) / a) @ weight / norm - 0.5
+        dp = c * (e @ weight) / norm
         lo = np.where(p < 0, c, lo)
         hi = np.where(p > 0, c, hi)
         new = c - p / dp
-        new = np.where((new <= lo) | (new >= hi), 0.5 * (lo + hi), new)
-        if np.all(np.abs(new - c) <= 1e-15 * c):
-            c = new
-            break
+        # bisect where Newton leaves the bracket (a Newton step landing on a
+        # bracket end is the root to rounding, not a failure)
+        new = np.where((new < lo) | (new > hi), 0.5 * (lo + hi), new)
+        done = np.all(np.abs(new - c) <= 1e-15 * c)
         c = new
+        if done:
+            break
     out[ok] = c
     return out.reshape(lam.shape[:-1])
 
