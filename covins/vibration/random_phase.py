@@ -159,31 +159,41 @@ class RandomPhaseTerms:
         return int(self.g2[w - 3 * m]) if w >= 3 * m else w % m
 
     @functools.cached_property
-    def phasor_map(self) -> np.ndarray:
-        """U (2 F, 4 n_w, 2 M): the responses' slaved parts from the forcing terms.
+    def phasor_map(self):
+        """U: the responses' slaved parts from the forcing terms, a sparse
+        matrix (2 F x 4 n_w, 2 M) of 2 F blocks of 4 n_w rows.
 
         With X (n_c, 4 n_w) the X_q of :func:`_slaved_terms` at the forcing
         columns of ``forcing_layout`` (column 4 w + q) and
         e(t) = [cos nu_f t | sin nu_f t] over the F ``frequencies``,
 
-            y(t) = X (e(t) . U),
+            y(t) = X sum_b e_b(t) U_b,
 
         [Re | Im] of y_c = X_q[:, w_c] e^{j nu_f t} / (j nu_f)^(q+1) summed over
-        q, for the column c at (frequency f, forcing column w)."""
+        q, for the column c at (frequency f, forcing column w): eight entries
+        per column."""
+        from scipy import sparse
+
         freq, col = self.column_maps()
         M, F = freq.size, self.frequencies.size
         w, _ = self.forcing_layout
         where = {int(x): i for i, x in enumerate(w)}
         pos = np.array([where[int(x)] for x in col], dtype=np.int64)
         coef = 1.0 / (1j * self.frequencies[:, None]) ** np.arange(1, 5)        # (F, 4)
-        U = np.zeros((2, F, w.size, 4, 2, M))             # (cos|sin, f, w, q, Re|Im, c)
-        c = np.arange(M)
+        q, c = np.arange(4)[None, :], np.arange(M)[:, None]
+        row_cos = (freq[:, None] * w.size + pos[:, None]) * 4 + q              # (M, 4)
+        row_sin = row_cos + F * 4 * w.size
+        cf = coef[freq]
         # c e^{j nu t} = (Re c cos - Im c sin) + j (Re c sin + Im c cos)
-        U[0, freq, pos, :, 0, c] = coef[freq].real
-        U[1, freq, pos, :, 0, c] = -coef[freq].imag
-        U[0, freq, pos, :, 1, c] = coef[freq].imag
-        U[1, freq, pos, :, 1, c] = coef[freq].real
-        return U.reshape(2 * F, 4 * w.size, 2 * M)
+        rows = np.concatenate([row_cos, row_sin, row_cos, row_sin], axis=None)
+        cols = np.concatenate([c + 0 * q, c + 0 * q, M + c + 0 * q, M + c + 0 * q], axis=None)
+        vals = np.concatenate([cf.real, -cf.imag, cf.imag, cf.real], axis=None)
+        return sparse.csr_matrix((vals, (rows, cols)), shape=(2 * F * 4 * w.size, 2 * M))
+
+    @property
+    def n_forcing_terms(self) -> int:
+        """4 n_w: the columns of X."""
+        return 4 * self.forcing_layout[0].size
 
     def column_maps(self) -> tuple[np.ndarray, np.ndarray]:
         """Per unit-response column: its frequency (index into ``frequencies``)
@@ -366,10 +376,10 @@ def slaved_responses(model, terms: RandomPhaseTerms, flight, t0, h):
 
 
 def _responses_at(terms: RandomPhaseTerms, X: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """y = X (e(t) . U) at a few points: (P, n_c, 2 M)."""
-    U = terms.phasor_map
-    Ut = (_phasors(terms, t) @ U.reshape(U.shape[0], -1)).reshape(t.size, *U.shape[1:])
-    return X @ Ut
+    """y = X sum_b e_b(t) U_b at a few points: (P, n_c, 2 M)."""
+    P, nc, width = X.shape
+    Xe = _phasors(terms, t)[:, None, :, None] * X[:, :, None, :]        # (P, nc, 2F, 4 n_w)
+    return np.asarray(Xe.reshape(P * nc, -1) @ terms.phasor_map).reshape(P, nc, -1)
 
 
 @dataclass(frozen=True)
@@ -508,7 +518,7 @@ def advance_responses(J: np.ndarray, terms: RandomPhaseTerms, chunk: ChunkRespon
     """
     dP, per, latlon = chunk.yy.copy(), chunk.yy_diag.copy(), chunk.yy_latlon.copy()
     nc = J.shape[0]
-    U = terms.phasor_map
+    U, width = terms.phasor_map, terms.n_forcing_terms
     for s in range(chunk.starts.size):
         H = J - chunk.y_first[s]
         rows = np.nonzero(chunk.segment == s)[0]
@@ -516,8 +526,8 @@ def advance_responses(J: np.ndarray, terms: RandomPhaseTerms, chunk: ChunkRespon
             span = slice(rows[0], rows[-1] + 1)                  # records are in time order
             phi, X = chunk.phi[span], chunk.X[span]
             Z = weights.G @ H.T                                              # (2M, nc)
-            T = (U.reshape(-1, U.shape[-1]) @ Z).reshape(U.shape[0], -1)     # (2F, 4 n_w nc)
-            K = (chunk.phasors[span] @ T).reshape(-1, U.shape[1], nc)        # (R, 4 n_w, nc)
+            T = np.asarray(U @ Z).reshape(-1, width * nc)                    # (2F, 4 n_w nc)
+            K = (chunk.phasors[span] @ T).reshape(-1, width, nc)             # (R, 4 n_w, nc)
             B_total = np.zeros_like(phi)
             for j, (cols, block, G_j) in enumerate(zip(weights.forcing, weights.columns,
                                                        weights.blocks)):
@@ -546,8 +556,9 @@ class ResponseWeights:
         Each affected state's columns of J.
     blocks : list of ndarray
         G on them (dense; G couples no two states: they are independent).
-    forcing : list of ndarray
-        Each state's columns of the slaved terms X (:attr:`RandomPhaseTerms.phasor_map`).
+    forcing : list of slice
+        Each state's columns of the slaved terms X (:attr:`RandomPhaseTerms.phasor_map`;
+        ``forcing_layout`` groups them by state).
     omega : list of ndarray
         Omega = U0^T G U0 on them (:class:`ChunkResponses`).
     """
@@ -591,11 +602,12 @@ def weight_matrices(terms: RandomPhaseTerms, p_affected: np.ndarray):
     G = sparse.bmat([[H.real, H.imag], [-H.imag, H.real]], format="csr")
     states = terms.column_states
     columns = [np.nonzero(states == j)[0] for j in range(m)]
-    U0 = _phasors(terms, np.zeros(1)) @ terms.phasor_map.reshape(
-        terms.phasor_map.shape[0], -1)
-    U0 = U0.reshape(terms.phasor_map.shape[1:])                        # (4 n_w, 2M)
+    # U0 = sum_b e_b(0) U_b: the cos blocks (4 n_w, 2M)
+    e0 = _phasors(terms, np.zeros(1))[0]
+    U0 = np.asarray((sparse.kron(e0[None, :], sparse.identity(terms.n_forcing_terms))
+                     @ terms.phasor_map).todense())
     omega = U0 @ (G @ U0.T)
     _, bounds = terms.forcing_layout
-    forcing = [np.arange(4 * a, 4 * b) for a, b in zip(bounds[:-1], bounds[1:])]
+    forcing = [slice(4 * a, 4 * b) for a, b in zip(bounds[:-1], bounds[1:])]
     return ResponseWeights(G, columns, [G[c][:, c].toarray() for c in columns], forcing,
-                           [omega[np.ix_(f, f)] for f in forcing])
+                           [omega[f, f] for f in forcing])
