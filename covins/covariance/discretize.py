@@ -381,9 +381,10 @@ def structured_step(h, a1, a2, b1, b2, d1, d2, q1, q2, noisy, white=(),
         else:
             coef[:, g] = still
     if moving_cols:                   # the decaying columns' phi_b, all in one product
-        cols = np.concatenate(moving_cols)
-        phi_b[:, :, special[cols]] = np.einsum("nki,nkia->nak", phis[:, group[cols]],
-                                               w_all[:, cols])
+        cols = np.sort(np.concatenate(moving_cols))
+        w = w_all if cols.size == special.size else w_all[:, cols]
+        phi_b[:, :, special[cols]] = np.swapaxes(
+            (phis[:, group[cols], None, :] @ w)[:, :, 0], 1, 2)
     # where A, b or d vary within the step: the sub-interval's own block exponential
     varying = _varying_steps(h, scale, a1, a2, b1[..., noisy], b2[..., noisy], d1[:, noisy],
                              d2[:, noisy], np.sqrt(np.maximum(qa, qb)))
