@@ -395,11 +395,11 @@ class ChunkResponses:
 
         J(t) = y(t) + Phi(t, t_e) H_e,    H_e = J(t_e) - y(t_e+).
 
-    With y = X (e(t) . U) (:attr:`RandomPhaseTerms.phasor_map`) the part of
-    the quadratic form in y alone is phase-free: the weights G couple only
-    columns of one frequency, whose phasors e^{j nu t} cancel, so
+    With y = X U(t), U(t) = sum_b e_b(t) U_b (:attr:`RandomPhaseTerms.phasor_map`),
+    the part of the quadratic form in y alone is phase-free: the weights G
+    couple only columns of one frequency, whose phasors e^{j nu t} cancel, so
 
-        y G y^T = X Omega X^T,    Omega = U0^T G U0 (U0 = e(0) . U, constant),
+        y G y^T = X Omega X^T,    Omega = U(0) G U(0)^T (constant),
 
     one small product per record and state. Only H_e needs the previous
     chunk; everything here is formed for all records at once.
@@ -505,7 +505,7 @@ def advance_responses(J: np.ndarray, terms: RandomPhaseTerms, chunk: ChunkRespon
         J_j G_j J_j^T = y_j G_j y_j^T + B_j Phi^T + Phi B_j^T,
         B_j = y_j G_j H_j^T + Phi (H_j G_j H_j^T) / 2,
 
-    and y G H^T = X (e(t) . (U Z)), Z = G H^T: a few small products per record;
+    and y G H^T = X sum_b e_b(t) (U_b Z), Z = G H^T: a few small products per record;
     the responses themselves are formed only at the segment ends.
 
     Returns
@@ -560,7 +560,7 @@ class ResponseWeights:
         Each state's columns of the slaved terms X (:attr:`RandomPhaseTerms.phasor_map`;
         ``forcing_layout`` groups them by state).
     omega : list of ndarray
-        Omega = U0^T G U0 on them (:class:`ChunkResponses`).
+        Omega = U(0) G U(0)^T on them (:class:`ChunkResponses`).
     """
 
     G: object
