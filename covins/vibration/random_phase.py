@@ -186,7 +186,8 @@ class RandomPhaseTerms:
         cf = coef[freq]
         # c e^{j nu t} = (Re c cos - Im c sin) + j (Re c sin + Im c cos)
         rows = np.concatenate([row_cos, row_sin, row_cos, row_sin], axis=None)
-        cols = np.concatenate([c + 0 * q, c + 0 * q, M + c + 0 * q, M + c + 0 * q], axis=None)
+        c = np.broadcast_to(c, row_cos.shape)
+        cols = np.concatenate([c, c, M + c, M + c], axis=None)
         vals = np.concatenate([cf.real, -cf.imag, cf.imag, cf.real], axis=None)
         return sparse.csr_matrix((vals, (rows, cols)), shape=(2 * F * 4 * w.size, 2 * M))
 
@@ -344,8 +345,8 @@ def _slaved_points(model, terms: RandomPhaseTerms, flight, t0, h):
 
     (b, db, d2b, A, dA), inverse = step_end_derivatives(
         model, flight, t0, h, lambda d, t: forcing_columns(model, terms, d))
-    w, _ = terms.forcing_layout
-    X = _slaved_terms(A, dA, b, db, d2b)[..., w]                       # (P, 4, nc, n_w)
+    w, _ = terms.forcing_layout                # X is linear in b column by column
+    X = _slaved_terms(A, dA, b[..., w], db[..., w], d2b[..., w])      # (P, 4, nc, n_w)
     t = np.empty(X.shape[0])
     t[inverse] = np.concatenate([t0, t0 + h])
     return np.transpose(X, (0, 2, 3, 1)).reshape(X.shape[0], X.shape[2], -1), t, inverse
