@@ -28,11 +28,33 @@ def test_kernel_and_twin_give_the_same_total(both):
 
 
 def test_kernel_and_twin_give_the_same_budget(both):
+    """The kernel carries the noise-free sources as factors (L+ = M L), the
+    twin in full (P+ = M P M'): the same budget to rounding. Each entry is
+    taken relative to the total it is a share of (the state's variance, or
+    sqrt(var_lat var_lon)): an entry at 1e-20 of its own source's largest
+    (the tilt from an initial north velocity error) is the difference of much
+    larger terms and differs at 1e-9 of itself between the two forms, as
+    each does from the same recursion in extended precision."""
     twin, kernel = both
-    for name in ("source_core_var", "source_latlon", "source_own_var"):
+    n = twin.core_cov.shape[1]
+    total = np.abs(twin.state_var).max(axis=0)
+    latlon = np.sqrt(total[0] * total[1])
+    scales = {"source_core_var": total[None, None, :n], "source_latlon": latlon,
+              "source_own_var": np.abs(twin.source_own_var).max(axis=0, keepdims=True)}
+    for name, scale in scales.items():
         a, b = getattr(twin, name), getattr(kernel, name)
-        scale = np.abs(a).max(axis=0, keepdims=True) + 1e-300
-        assert np.max(np.abs(a - b) / scale) < 1e-12, name
+        assert np.max(np.abs(a - b) / (scale + 1e-300)) < 1e-12, name
+
+
+def test_factored_sources_match_the_full_recursion_in_their_own_scale(both):
+    """The factored sources against the twin in each entry's own scale
+    (its largest over time): within 1e-8 where the twin and an extended-precision
+    recursion agree to 1e-9 (measured: 3e-10 kernel, 1e-9 twin, on the
+    tilt variance of an initial north velocity error)."""
+    twin, kernel = both
+    a, b = twin.source_core_var, kernel.source_core_var
+    scale = np.abs(a).max(axis=0, keepdims=True) + 1e-300
+    assert np.max(np.abs(a - b) / scale) < 1e-8
 
 
 def test_compiled_noise_moments_equal_their_numpy_twin():

@@ -34,7 +34,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from covins.covariance._recursion import advance, advance_numpy
+from covins.covariance._recursion import advance, advance_numpy, source_factors
 from covins.covariance.discretize import GAUSS2, structured_step
 from covins.covariance.sources import Source, has_noise, model_sources
 from covins.models.alignment import alignment_maps, covariance_from_maps
@@ -114,7 +114,9 @@ def internal_grid(flight, times: np.ndarray, max_step: float, max_angle: float) 
 
 def _initial_state(model: ErrorModel, flight, sources):
     """P0 (n x n), each single-state source's initial (P_cc, p_cs, p_ss) and
-    each block source's (P_cc (nc, nc), P_cs (nc, m), p_ss (m,)).
+    a square root R (nc + 1, K) of its joint covariance [[P_cc, p_cs],
+    [p_cs', p_ss]] = R R' (:func:`covins.covariance._recursion.source_factors`),
+    and each block source's (P_cc (nc, nc), P_cs (nc, m), p_ss (m,)).
 
     A source j starts with sigma_j^2 sum_k w_k t_k t_k' (t_k = T_k e_j) over the
     alignment maps, so the sources add up to P0 also for a random heading; a
@@ -128,6 +130,7 @@ def _initial_state(model: ErrorModel, flight, sources):
     p_cc = np.zeros((S, nc, nc))
     p_cs = np.zeros((S, nc))
     p_ss = np.zeros(S)
+    roots = np.zeros((S, nc + 1, weights.size))
     blocks = []
     for i, src in enumerate(sources):
         if src.kind == "block":
@@ -141,10 +144,12 @@ def _initial_state(model: ErrorModel, flight, sources):
         sigma2 = model.layout.states[src.index].sigma0 ** 2
         t = T[:, :nc, src.index]                                   # (K, nc)
         p_cc[i] = sigma2 * np.einsum("k,ki,kj->ij", weights, t, t)
+        roots[i, :nc] = np.sqrt(sigma2 * weights) * t.T
         if src.index >= nc:
             p_cs[i] = sigma2 * weights @ t
             p_ss[i] = sigma2
-    return P0, p_cc, p_cs, p_ss, blocks
+            roots[i, nc] = np.sqrt(sigma2 * weights)
+    return P0, p_cc, p_cs, p_ss, roots, blocks
 
 
 def _live_blocks(model: ErrorModel) -> ErrorModel:
@@ -224,7 +229,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     nc, n = model.n_core, model.layout.size
     ns = n - nc
     sources = model_sources(model, tilts_are_sources=model.alignment.mode == "none")
-    P0, src_cc, src_cs, src_ss, block_state = _initial_state(model, flight, sources)
+    P0, src_cc, src_cs, src_ss, roots, block_state = _initial_state(model, flight, sources)
     # single-state sources go through the per-source kernel; a block source
     # (kind "block") through the total's recursion on its block's slice of the
     # step operators
@@ -232,7 +237,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     whole = [s for s in sources if s.kind == "block"]
     whole_at = np.array([i for i, s in enumerate(sources) if s.kind == "block"], dtype=int)
     one = [sources[i] for i in single]
-    src_cc, src_cs, src_ss = src_cc[single], src_cs[single], src_ss[single]
+    src_cc, src_cs, src_ss, roots = src_cc[single], src_cs[single], src_ss[single], roots[single]
     src_state = np.array([s.index - nc if s.index >= nc else ns for s in one], dtype=int)
     src_noise = np.array([s.kind == "noise" for s in one], dtype=bool)
 
@@ -261,7 +266,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     white_states = np.array([k - nc for k, s in enumerate(model.layout.states)
                              if s.kind == "white" and k - nc in noise_states], dtype=int)
     own_core = np.array([min(s.index, nc - 1) for s in one], dtype=int)
-    src = (src_cc, src_cs, src_ss, src_state, noise_src, noise_j, noise_k, own_core)
+    src = (src_cc, src_cs, src_ss, src_state, noise_src, noise_j, noise_k, own_core,
+           *source_factors(roots, src_noise))
     kernel = advance if compiled else advance_numpy
 
     if record[0] == 0:          # output at t = 0: the initial state
