@@ -22,6 +22,7 @@ conservative constraint, reported as such.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -187,8 +188,18 @@ def allocate(result, requirements, *, weights=None, costs=None, fixed=(),
         # cones), accurate where the first-order SCS is not
         # tight tolerances: the log objective is flat near its optimum, and the
         # default 1e-8 gap leaves the factors uncertain at the 1e-4 level
-        problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12,
-                      tol_feas=1e-12, max_iter=400)
+        # gaps at 1e-12 are at the edge of double precision: with many factors
+        # at their bounds Clarabel stops a little short of them ("almost
+        # solved", optimal_inaccurate in cvxpy, which warns that the solution
+        # "may be inaccurate"). Its reduced tolerances, which decide that
+        # status, are set to 1e-9 (default 5e-5), so optimal_inaccurate here
+        # means gaps and residuals below 1e-9; the status is kept in the
+        # Allocation and cvxpy's warning, which says nothing more, is not shown.
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12,
+                          tol_feas=1e-12, reduced_tol_gap_abs=1e-9, reduced_tol_gap_rel=1e-9,
+                          reduced_tol_feas=1e-9, max_iter=400)
     except cp.error.SolverError as exc:  # pragma: no cover - solver failure
         raise InputError(f"the allocation could not be solved: {exc}", key="requirement") from None
     if problem.status not in ("optimal", "optimal_inaccurate"):
