@@ -50,11 +50,13 @@ def test_factored_sources_match_the_full_recursion_in_their_own_scale(both):
     """The factored sources against the twin in each entry's own scale
     (its largest over time): within 1e-8 where the twin and an extended-precision
     recursion agree to 1e-9 (measured: 3e-10 kernel, 1e-9 twin, on the
-    tilt variance of an initial north velocity error)."""
+    tilt variance of an initial north velocity error; cov(lat, lon) 9e-12
+    apart, each within 1.2e-14 of the extended recursion)."""
     twin, kernel = both
-    a, b = twin.source_core_var, kernel.source_core_var
-    scale = np.abs(a).max(axis=0, keepdims=True) + 1e-300
-    assert np.max(np.abs(a - b) / scale) < 1e-8
+    for name in ("source_core_var", "source_latlon"):
+        a, b = getattr(twin, name), getattr(kernel, name)
+        scale = np.abs(a).max(axis=0, keepdims=True) + 1e-300
+        assert np.max(np.abs(a - b) / scale) < 1e-8, name
 
 
 def test_compiled_noise_moments_equal_their_numpy_twin():
@@ -80,3 +82,30 @@ def test_compiled_noise_moments_equal_their_numpy_twin():
     for a, b in zip(ours, twin):
         assert a.shape == b.shape
         assert np.abs(a - b).max() <= 1e-13 * np.abs(b).max()
+
+
+def test_source_factors_reproduce_the_initial_covariances_they_factor():
+    """covins.covariance._recursion.source_factors: L L' = R R' to rounding for
+    roots of rank 1 to 4 (an alignment over 96 headings has such roots), a
+    zero row stays exactly zero (a state the source does not reach), and a
+    noise, a root of rank above 4 and a zero root take the full recursion
+    (rank 0)."""
+    from covins.covariance._recursion import source_factors
+
+    rng = np.random.default_rng(5)
+    n, K = 10, 96
+    roots = np.zeros((7, n, K))
+    for i, r in enumerate((1, 2, 3, 4, 6)):
+        roots[i] = rng.normal(size=(n, r)) @ rng.normal(size=(r, K))
+    roots[1, 4] = 0.0                                  # a row the source does not reach
+    roots[2, 7] *= 1e-9                                # a small row in its own directions
+    noisy = np.array([False] * 5 + [True, False])
+    roots[5] = roots[0]                                # a noise: full recursion
+    factor, rank = source_factors(roots, noisy)        # roots[6] = 0: full recursion
+    assert rank.tolist() == [1, 2, 3, 4, 0, 0, 0]
+    for i in range(4):
+        L = factor[i, :, :rank[i]]
+        want = roots[i] @ roots[i].T
+        scale = np.sqrt(np.outer(np.diag(want), np.diag(want))) + 1e-300
+        assert np.max(np.abs(L @ L.T - want) / scale) < 1e-12
+    assert np.all(factor[1, 4] == 0.0)
