@@ -1,4 +1,4 @@
-"""Shared by the benchmark scripts: the median wall time of repeated calls."""
+"""Shared by the benchmark scripts: the median wall (and CPU) time of repeated calls."""
 
 from __future__ import annotations
 
@@ -16,13 +16,17 @@ def median_time(func, repeats: int) -> float:
     return statistics.median(times)
 
 
-def paired_times(func, baseline, repeats: int) -> tuple[float, float, float]:
+def paired_times(func, baseline, repeats: int) -> tuple[float, float, float, float]:
     """func() and baseline() timed alternately ``repeats`` times: the median
-    wall time of each, s, and the median of the per-pair ratios (the ratio
-    holds better than either time where the machine's speed drifts)."""
-    t, b = [], []
+    wall time of each, s, the median of the per-pair ratios (the ratio
+    holds better than either time where the machine's speed drifts), and the
+    median CPU time of func() (process time of all its threads, s: steadier
+    than the wall time on a shared machine, and above it where threads overlap)."""
+    t, b, cpu = [], [], []
     for _ in range(repeats):
         b.append(median_time(baseline, 1))
+        start = time.process_time()
         t.append(median_time(func, 1))
+        cpu.append(time.process_time() - start)
     return (statistics.median(t), statistics.median(b),
-            statistics.median(x / y for x, y in zip(t, b)))
+            statistics.median(x / y for x, y in zip(t, b)), statistics.median(cpu))

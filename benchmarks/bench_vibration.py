@@ -5,8 +5,9 @@ and `c130a-vibration` (the whole flight, 1 s output) for each phase model;
 as the baseline measured in the same run, the same study without vibration
 (``vibration.model = "none"``: the same flight, steps and sources), timed
 alternately with it, and the median of the per-pair ratios (steadier than
-either time on a shared machine); and the seed's cost, 1.5 CPU s per mission
-second per run for its sinusoidal series on a CDC Cyber 74 (20 runs). For
+either time on a shared machine), the CPU time of the study (all threads);
+and the seed's cost, 1.5 CPU s per mission second per run for its
+sinusoidal series on a CDC Cyber 74 (20 runs). For
 fixed phases it also times the model without the vibration in the core's
 f^n x tilt coupling (``vibration_core=False``: the sensor columns'
 oscillation only), to show what the sculling terms cost.
@@ -34,11 +35,13 @@ def main() -> None:
         for phases in args.phases:
             study = load_study(name, [f'vibration.phases="{phases}"'])
             bare_study = load_study(name, ['vibration.model="none"'])
-            t, t0, ratio = paired_times(lambda: run_study(study),        # noqa: B023
-                                        lambda: run_study(bare_study), args.repeats)  # noqa: B023
+            t, t0, ratio, cpu = paired_times(lambda: run_study(study),   # noqa: B023
+                                             lambda: run_study(bare_study),  # noqa: B023
+                                             args.repeats)
             seed = 1.5 * seconds * 20
-            print(f"{name:16s} {phases:9s} {t:7.3f} s   (no vibration {t0:6.3f} s, ratio"
-                  f" {ratio:5.2f}; seed, 20 runs: {seed:9,.0f} CPU s, {seed / t:,.0f}x)")
+            print(f"{name:16s} {phases:9s} {t:7.3f} s, CPU {cpu:6.3f} s   (no vibration"
+                  f" {t0:6.3f} s, ratio {ratio:5.2f}; seed, 20 runs: {seed:9,.0f} CPU s,"
+                  f" {seed / t:,.0f}x)")
             if phases == "fixed":
                 bare = dataclasses.replace(study, model=dataclasses.replace(
                     study.model, vibration_core=False))
