@@ -17,9 +17,9 @@ A source without noise (an initial uncertainty) has no Qd: its joint
 covariance with its state, P_j = [[P_cc, p_cs], [p_cs', p_ss]], evolves as
 M P_j M' with M = [[a, b], [0, d]], so from a factor P_j(0) = L L' (rank r,
 :func:`source_factors`; 1 to 3 for the sources of the SIGN-III model after a
-ground alignment over a uniform heading) it stays L L' with L+ = M L: 9 r
-products of a vector per step instead of the two 9 x 9 x 9 products of
-a P a'. The compiled kernel carries those sources so; the numpy twin
+ground alignment over a uniform heading) it stays L L' with L+ = M L: r
+products of a 9 x 9 matrix and a vector per step instead of the two
+9 x 9 x 9 products of a P a'. The compiled kernel carries those sources so; the numpy twin
 carries every source in full, and the tests compare the two.
 """
 
