@@ -87,7 +87,7 @@ def advance_numpy(phi_a, phi_b, phi_d, q_cc, q_cs, q_ss, state, sources, record)
     sources : tuple or None
         (src_cc (S, nc, nc), src_cs (S, nc), src_ss (S,), src_state (S,) index into s
         or ns for none, noise_src (m,), noise_j (m,), noise_k (m,), own_core (S,)
-        the core index of a core source, and optionally (factor, rank) of
+        the core index of a core source, factor (S, nc + 1, r) and rank (S,) of
         :func:`source_factors`), updated in place. The twin propagates every
         source in full and leaves the factors alone.
     record : tuple
@@ -260,8 +260,7 @@ def advance(phi_a, phi_b, phi_d, q_cc, q_cs, q_ss, state, sources, record):
         out_latlon = out_own = np.zeros((steps.size, 0))
     else:
         src_cc, src_cs, src_ss, src_state, noise_src, noise_j, noise_k, own_core = sources[:8]
-        factor, rank = (sources[8:] or (np.zeros((src_cc.shape[0], nc + 1, 1)),
-                                        np.zeros(src_cc.shape[0], np.int64)))
+        factor, rank = sources[8:10]
         noise_of_source = np.full(src_cc.shape[0], -1, dtype=np.int64)
         noise_of_source[noise_src] = noise_k
     _compiled(np.ascontiguousarray(phi_a), np.ascontiguousarray(phi_b),
