@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 import covins.vibration.oscillatory as oscillatory
+import covins.vibration.start_value as start_value
 from covins.covariance.propagate import propagate
 from covins.study import load_study
 from covins.vibration import with_vibration
@@ -45,10 +46,12 @@ def _bare(model):
 
 @pytest.fixture
 def slow_part_only(monkeypatch):
-    """Fixed phases with the sculling drift but without Y, W, V."""
+    """Fixed phases with the sculling drift but without Y, W, V (and random
+    phases without the slow state's start value, which comes from them)."""
     parts = oscillatory.oscillating_parts
     monkeypatch.setattr(oscillatory, "oscillating_parts",
                         lambda *a: tuple(np.zeros_like(x) for x in parts(*a)))
+    monkeypatch.setattr(start_value, "start_value", lambda *a: None)
 
 
 def _grid_average(base, flight, env, times, phase_sets, **kw):
@@ -229,16 +232,12 @@ def test_independent_phases_have_no_first_order_sculling_mean():
     assert phase_moment(coherent, n)[1] == pytest.approx(0.7 * np.exp(0.3j), rel=1e-12)
 
 
-@pytest.mark.parametrize("case", ["rest", "turn"])
-def test_uniform_phases_match_the_full_phase_average_at_the_end_of_a_minute(case):
-    """Against the exact phase average of fixed-phase runs with every term,
-    one tone per axis (with Y the state is of degree <= 2 in each phase, P of
-    degree <= 4: 5 points per phase, 125 runs, are exact; 5 and 7 points
-    agree to 4e-15): every study output at 60 s within 1e-6 (measured
-    4.4e-8, the altitude in the turn; 2.7e-8 at rest). Earlier in the minute
-    the non-accumulating f^n x tilt oscillations, not carried with random
-    phases, are larger (docs/vibration.md: 0.84 of the at-rest altitude
-    sigma, 7e-14 m, after 1 s)."""
+def _full_phase_average_gaps(case: str, times: np.ndarray) -> dict[str, np.ndarray]:
+    """Relative difference of every study output, uniform phases against the
+    exact phase average of fixed-phase runs with every term (one tone per
+    axis: with Y the state is of degree <= 2 in each phase, P of degree <= 4,
+    so 5 points per phase, 125 runs, are exact; 5 and 7 points agree to
+    4e-15), at ``times``."""
     from covins.covariance.outputs import output_sigma
 
     if case == "rest":
@@ -248,7 +247,6 @@ def test_uniform_phases_match_the_full_phase_average_at_the_end_of_a_minute(case
         outputs, model, flight = turn_case(False)
         base, kw = _bare(model), {"max_angle": 0.01}
     env = dataclasses.replace(one_tone_environment(), phase=None)
-    times = np.array([60.0])
     acc, last = 0.0, None
     for phases in _cube(5):
         last = propagate(with_vibration(base, dataclasses.replace(env, phase=phases), "fixed"),
@@ -258,9 +256,39 @@ def test_uniform_phases_match_the_full_phase_average_at_the_end_of_a_minute(case
     reference = dataclasses.replace(last, core_cov=P, state_var=np.concatenate(
         [np.diagonal(P, axis1=1, axis2=2), last.state_var[:, P.shape[1]:]], axis=1))
     ours = propagate(with_vibration(base, env, "uniform"), flight, times, budget=False, **kw)
-    worst = max(float(np.max(np.abs(output_sigma(ours, o) / output_sigma(reference, o) - 1)))
-                for o in outputs)
-    assert worst < 1e-6
+    return {o: output_sigma(ours, o) / output_sigma(reference, o) - 1 for o in outputs}
+
+
+#: the velocities' gaps at 1, 2, 5, 20, 60 s: twice the measured (docstring below)
+_VELOCITY_GAP = {"rest": [3.2e-5, 1.8e-5, 4.2e-6, 2.9e-7, 3.2e-8],
+                 "turn": [1e-3, 1.5e-4, 1e-4, 8.5e-7, 2.7e-8]}
+
+
+@pytest.mark.parametrize("case", ["rest", "turn"])
+def test_uniform_phases_match_the_full_phase_average_within_a_minute(case):
+    """Uniform phases with the slow state's start value (covins.vibration.start_value)
+    against the exact phase average of fixed-phase runs with every term,
+    at 1, 2, 5, 20 and 60 s: the positions, tilts and azimuth within 3e-7
+    at every time (measured: at rest 8.4e-10 after 1 s, 3.6e-13 after 60 s;
+    in the turn 1.4e-7, the north position after 2 s; without the start
+    value 8.5e-6 and 8.4e-6), the altitude within 3e-5 (1.2e-5 at rest
+    after 1 s, where its sigma is 7e-14 m and only vibration moves it,
+    2.2e-13 after 60 s; 1e-7 in the turn; without the start value 0.84 and
+    8.2e-4), every output at 60 s within 1e-6. The horizontal velocities
+    still miss the non-accumulating oscillations at the output times
+    (docs/vibration.md: horizontal 1.6e-5 at rest and 1.9e-5 in the turn,
+    1.6e-8 and 6.6e-10 after 60 s; the turn's vertical velocity 5.1e-4
+    after 1 s, 1.3e-8 after 60 s), bounded here at twice the measured."""
+    times = np.array([1.0, 2.0, 5.0, 20.0, 60.0])
+    gaps = _full_phase_average_gaps(case, times)
+    for name, gap in gaps.items():
+        if name.startswith("vel_"):
+            assert np.all(np.abs(gap) < _VELOCITY_GAP[case]), (name, gap)
+        elif name == "alt_ft":
+            assert np.all(np.abs(gap) < 3e-5), (name, gap)
+        else:
+            assert np.all(np.abs(gap) < 3e-7), (name, gap)
+        assert abs(gap[-1]) < 1e-6, (name, gap)
 
 
 def test_sculling_polynomials_give_the_fixed_phase_sculling_drift():

@@ -112,44 +112,67 @@ def internal_grid(flight, times: np.ndarray, max_step: float, max_angle: float) 
     return full
 
 
-def _initial_state(model: ErrorModel, flight, sources):
+def _initial_state(model: ErrorModel, flight, sources, start=None):
     """P0 (n x n), each single-state source's initial (P_cc, p_cs, p_ss) and
-    a square root R (nc + 1, K) of its joint covariance [[P_cc, p_cs],
+    a square root R (nc + 1, K + nc) of its joint covariance [[P_cc, p_cs],
     [p_cs', p_ss]] = R R' (:func:`covins.covariance._recursion.source_factors`),
-    and each block source's (P_cc (nc, nc), P_cs (nc, m), p_ss (m,)).
+    each block source's (P_cc (nc, nc), P_cs (nc, m), p_ss (m,)), and the
+    random-phase unit responses' start (None without).
 
     A source j starts with sigma_j^2 sum_k w_k t_k t_k' (t_k = T_k e_j) over the
     alignment maps, so the sources add up to P0 also for a random heading; a
-    block source with the sum of that over its states.
+    block source with the sum of that over its states. With random-phase
+    vibration in the core coupling, ``start`` (:class:`covins.vibration.start_value.StartValue`)
+    adds the slow state's start value: its mean and its regression on the
+    random states to the maps, its fluctuation sigma_j^2 C_j to P_cc
+    (:func:`covins.vibration.start_value.start_entries`).
     """
     traj0 = flight.sample(np.array([0.0]))
     T, weights = alignment_maps(model, traj0)       # once: P0 and the sources share it
+    nc, n = model.n_core, model.layout.size
+    sigma2_all = np.array([s.sigma0 ** 2 for s in model.layout.states])
+    fluct, responses = np.zeros((n, nc, nc)), None
+    if start is not None:
+        from covins.vibration.random_phase import random_phase_terms
+        from covins.vibration.start_value import start_entries
+
+        entries = start_entries(model, start, random_phase_terms(model), T, weights)
+        T = T.copy()
+        T[:, :nc] += entries.shift
+        for q, (_, beta) in entries.regression.items():
+            T[:, :nc, q] += beta
+        fluct, responses = entries.fluctuation, entries.responses
     P0 = covariance_from_maps(model, T, weights)
-    nc = model.n_core
+    P0[:nc, :nc] += np.einsum("i,ijk->jk", sigma2_all, fluct)
     S = len(sources)
     p_cc = np.zeros((S, nc, nc))
     p_cs = np.zeros((S, nc))
     p_ss = np.zeros(S)
-    roots = np.zeros((S, nc + 1, weights.size))
+    roots = np.zeros((S, nc + 1, weights.size + nc))
     blocks = []
     for i, src in enumerate(sources):
         if src.kind == "block":
             k = np.arange(src.index, src.index + src.size)
-            sigma2 = np.array([model.layout.states[j].sigma0 ** 2 for j in k])
+            sigma2 = sigma2_all[k]
             t = T[:, :nc, k]                                       # (K, nc, m)
-            blocks.append((np.einsum("m,k,kim,kjm->ij", sigma2, weights, t, t),
+            blocks.append((np.einsum("m,k,kim,kjm->ij", sigma2, weights, t, t)
+                           + np.einsum("m,mij->ij", sigma2, fluct[k]),
                            sigma2 * np.einsum("k,kim->im", weights, t), sigma2))
         if src.kind != "initial":
             continue
-        sigma2 = model.layout.states[src.index].sigma0 ** 2
+        sigma2 = sigma2_all[src.index]
         t = T[:, :nc, src.index]                                   # (K, nc)
-        p_cc[i] = sigma2 * np.einsum("k,ki,kj->ij", weights, t, t)
-        roots[i, :nc] = np.sqrt(sigma2 * weights) * t.T
+        c = sigma2 * fluct[src.index]
+        p_cc[i] = sigma2 * np.einsum("k,ki,kj->ij", weights, t, t) + c
+        roots[i, :nc, :weights.size] = np.sqrt(sigma2 * weights) * t.T
+        if np.any(c != 0):                      # the fluctuation's own root
+            lam, vec = np.linalg.eigh(0.5 * (c + c.T))
+            roots[i, :nc, weights.size:] = vec * np.sqrt(np.clip(lam, 0.0, None))
         if src.index >= nc:
             p_cs[i] = sigma2 * weights @ t
             p_ss[i] = sigma2
-            roots[i, nc] = np.sqrt(sigma2 * weights)
-    return P0, p_cc, p_cs, p_ss, roots, blocks
+            roots[i, nc, :weights.size] = np.sqrt(sigma2 * weights)
+    return P0, p_cc, p_cs, p_ss, roots, blocks, responses
 
 
 def _live_blocks(model: ErrorModel) -> ErrorModel:
@@ -229,7 +252,13 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     nc, n = model.n_core, model.layout.size
     ns = n - nc
     sources = model_sources(model, tilts_are_sources=model.alignment.mode == "none")
-    P0, src_cc, src_cs, src_ss, roots, block_state = _initial_state(model, flight, sources)
+    # random-phase vibration: the expected covariance of the oscillatory terms,
+    # carried by unit responses beside the recursion (covins.vibration.random_phase),
+    # and the slow state's start value (covins.vibration.start_value)
+    from covins.vibration.random_phase import (advance_responses, chunk_responses,
+                                               random_phase_terms, weight_matrices)
+
+    terms = random_phase_terms(model)
     # single-state sources go through the per-source kernel; a block source
     # (kind "block") through the total's recursion on its block's slice of the
     # step operators
@@ -237,11 +266,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     whole = [s for s in sources if s.kind == "block"]
     whole_at = np.array([i for i, s in enumerate(sources) if s.kind == "block"], dtype=int)
     one = [sources[i] for i in single]
-    src_cc, src_cs, src_ss, roots = src_cc[single], src_cs[single], src_ss[single], roots[single]
     src_state = np.array([s.index - nc if s.index >= nc else ns for s in one], dtype=int)
     src_noise = np.array([s.kind == "noise" for s in one], dtype=bool)
-
-    p_cc, p_cs, p_ss = P0[:nc, :nc].copy(), P0[:nc, nc:].copy(), np.diag(P0)[nc:].copy()
     K, S = times.size, len(sources)
     out_cc = np.empty((K, nc, nc))
     out_ss = np.empty((K, ns))
@@ -266,31 +292,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     white_states = np.array([k - nc for k, s in enumerate(model.layout.states)
                              if s.kind == "white" and k - nc in noise_states], dtype=int)
     own_core = np.array([min(s.index, nc - 1) for s in one], dtype=int)
-    src = (src_cc, src_cs, src_ss, src_state, noise_src, noise_j, noise_k, own_core,
-           *source_factors(roots, src_noise))
     kernel = advance if compiled else advance_numpy
-
-    if record[0] == 0:          # output at t = 0: the initial state
-        out_cc[0], out_ss[0] = p_cc, p_ss
-        b_core[0, single] = np.diagonal(src_cc, axis1=1, axis2=2)
-        b_latlon[0, single] = src_cc[:, 1, 0]
-        b_own[0, single] = np.where(src_state == ns,
-                                    src_cc[np.arange(single.size), own_core, own_core], src_ss)
-        for i, (b_cc, _, b_ss) in zip(whole_at, block_state):
-            b_core[0, i], b_latlon[0, i], b_own[0, i] = np.diagonal(b_cc), b_cc[1, 0], b_ss.sum()
     steps = grid.size - 1
-
-    # random-phase vibration: the expected covariance of the oscillatory terms,
-    # carried by unit responses beside the recursion (covins.vibration.random_phase)
-    from covins.vibration.random_phase import (advance_responses, chunk_responses,
-                                               random_phase_terms, weight_matrices)
-
-    terms = random_phase_terms(model)
-    if terms is not None:
-        J = np.zeros((nc, 2 * terms.n_columns))
-        weights = weight_matrices(terms, p_ss[terms.affected])
-        src_of = {int(j): i for i, j in enumerate(src_state) if not src_noise[i]}
-        aff_src = np.array([src_of.get(int(j), -1) for j in terms.affected])
 
     def outputs_in(lo: int, hi: int) -> np.ndarray:
         """The outputs recorded within steps lo..hi - 1 (after local step record - lo - 1;
@@ -334,9 +337,43 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     # discretisation (numpy, vectorised) of the next chunk runs in a worker thread
     # while the recursion of this one runs here: numpy and the kernel release the GIL
     # (one BLAS thread: the products are small and batched, and two threads of
-    # our own already share the cores)
+    # our own already share the cores); the random-phase start value is formed
+    # in the other while the first chunk is discretised
     with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(max_workers=2) as pool:
+        start = None
+        if terms is not None and model.vibration_sculling is not None:   # the core coupling too
+            from covins.vibration.start_value import start_value
+
+            start = pool.submit(start_value, model, flight, terms)
+        base = _initial_state(model, flight, sources)       # the state at t = 0
+        if terms is not None:
+            weights = weight_matrices(terms, np.diag(base[0])[nc:][terms.affected])
+            src_of = {int(j): i for i, j in enumerate(src_state) if not src_noise[i]}
+            aff_src = np.array([src_of.get(int(j), -1) for j in terms.affected])
         pending = [pool.submit(discretise, lo) for lo in range(0, steps, chunk)[:2]]
+        # the recursion's initial state: at t = 0, or the slow state's start
+        start = start.result() if start is not None else None
+        initial = base if start is None else _initial_state(model, flight, sources, start)
+        P0, src_cc, src_cs, src_ss, roots, block_state, J0 = initial
+        src_cc, src_cs, src_ss, roots = (src_cc[single], src_cs[single], src_ss[single],
+                                         roots[single])
+        p_cc, p_cs, p_ss = P0[:nc, :nc].copy(), P0[:nc, nc:].copy(), np.diag(P0)[nc:].copy()
+        src = (src_cc, src_cs, src_ss, src_state, noise_src, noise_j, noise_k, own_core,
+               *source_factors(roots, src_noise))
+        if terms is not None:
+            J = np.zeros((nc, 2 * terms.n_columns)) if J0 is None else J0.copy()
+        if record[0] == 0:          # output at t = 0: the initial state
+            P00, at0_cc, _, at0_ss, _, at0_blocks, _ = base
+            at0_cc, at0_ss = at0_cc[single], at0_ss[single]
+            out_cc[0], out_ss[0] = P00[:nc, :nc], np.diag(P00)[nc:]
+            b_core[0, single] = np.diagonal(at0_cc, axis1=1, axis2=2)
+            b_latlon[0, single] = at0_cc[:, 1, 0]
+            b_own[0, single] = np.where(src_state == ns,
+                                        at0_cc[np.arange(single.size), own_core, own_core],
+                                        at0_ss)
+            for i, (b_cc, _, b_ss) in zip(whole_at, at0_blocks):
+                b_core[0, i], b_latlon[0, i] = np.diagonal(b_cc), b_cc[1, 0]
+                b_own[0, i] = b_ss.sum()
         for lo in range(0, steps, chunk):
             hi, ops, responses = pending.pop(0).result()
             ahead = lo + 2 * chunk

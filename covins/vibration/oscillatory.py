@@ -36,7 +36,7 @@ from covins.models.blocks import unit_force_columns
 
 __all__ = ["harmonic_coefficients", "slaved_response", "step_end_derivatives",
            "sculling_couplings",
-           "oscillating_parts", "fixed_phase_step"]
+           "oscillating_parts", "end_point_parts", "fixed_phase_step"]
 
 _LINEAR_IN_F = ("gyro_g", "accel_scale_factor", "accel_misalignment")
 
@@ -551,31 +551,32 @@ def _step_end_points(flight, t0, h):
     return np.column_stack([phase[first], t[first]]).astype(float), inverse
 
 
-def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np.ndarray]:
-    """The step operators with every oscillatory term of fixed-phase vibration.
+def end_point_parts(model, flight, t0, h):
+    """Z (the sensor columns' slaved response, on ``affected``), Y and W + V
+    (:func:`oscillating_parts`; zero without the core coupling) at the unique
+    (flight phase, time) points of the step ends, each from the step's own
+    flight phase, with the point of each step's start (first N) and end
+    (last N) and the affected columns.
 
-    ``phi_a``, ``phi_b`` are those of the slow system (the rectified constant
-    and the sculling drift in its coupling, :func:`sculling_couplings`). With
-    x_c = (I + Y) x_slow + Z s (see above; Y, Z at the step ends from the step's
-    own flight phase) a step from t0 to t1 is
-
-        phi_a' = (I + Y1) phi_a (I - Y0),
-        phi_b' = (I + Y1) (phi_b - phi_a (I - Y0) Z0) + Z1.
-
-    Without the core coupling (Y = W = V = 0) this is the end-point form
-    phi_b + Z1 - phi_a Z0 of the sensor columns.
+    Returns
+    -------
+    Z : ndarray (P, n_c, len(affected))
+    Y : ndarray (P, n_c, n_c)
+    WV : ndarray (P, n_c, n_s)
+    inverse : ndarray (2 N,)
+    affected : ndarray
     """
     from covins.models.core import core_dynamics
 
     vt, w0 = harmonic_coefficients(model.vibration_tones)
-    nc, n, K = model.n_core, t0.size, vt.shape[1] - 1
+    nc, K = model.n_core, vt.shape[1] - 1
+    ns = model.layout.size - nc
     blocks = _vibrated_blocks(model)
     affected = _affected(model, blocks)
     points, inverse = _step_end_points(flight, t0, h)
     Z = np.zeros((points.shape[0], nc, affected.size))      # the sensor columns' y
-    core = model.vibration_core
     Y = np.zeros((points.shape[0], nc, nc))
-    WV = np.zeros((points.shape[0],) + phi_b.shape[1:])
+    WV = np.zeros((points.shape[0], nc, ns))
     for p, sel, t, c, drive in _end_point_groups(model, flight, points):
         phasors = np.exp(1j * (w0 * np.arange(2 * K + 1))[None, :] * t[:, None])
         terms = _tone_terms(model, blocks, vt, drive)          # at c - _DELTA, c, c + _DELTA
@@ -584,7 +585,7 @@ def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np
         sums = _point_sums(model, terms, w0, phasors, len(drive), affected.size)
         A, dA, _ = _differences(*cores, t, c)
         Z[sel] = _slaved_from_sums(A, dA, *_differences(*_thirds(sums), t, c))
-        if not core:
+        if not model.vibration_core:
             continue
         if np.all(c == t):              # the middle points are those at t
             mid = slice(t.size, 2 * t.size)
@@ -595,13 +596,32 @@ def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np
             drive = model.drive(flight.sample(t, phase=p))
             A, tm = core_dynamics(drive, model.earth, model.baro), None
         Y[sel], WV[sel] = oscillating_parts(model, drive, t, A, tm, phasors)
+    return Z, Y, WV, inverse, affected
+
+
+def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np.ndarray]:
+    """The step operators with every oscillatory term of fixed-phase vibration.
+
+    ``phi_a``, ``phi_b`` are those of the slow system (the rectified constant
+    and the sculling drift in its coupling, :func:`sculling_couplings`). With
+    x_c = (I + Y) x_slow + Z s (see above; Y, Z at the step ends from the step's
+    own flight phase, :func:`end_point_parts`) a step from t0 to t1 is
+
+        phi_a' = (I + Y1) phi_a (I - Y0),
+        phi_b' = (I + Y1) (phi_b - phi_a (I - Y0) Z0) + Z1.
+
+    Without the core coupling (Y = W = V = 0) this is the end-point form
+    phi_b + Z1 - phi_a Z0 of the sensor columns.
+    """
+    n = t0.size
+    Z, Y, WV, inverse, affected = end_point_parts(model, flight, t0, h)
     Z0, Z1 = np.zeros(phi_b.shape), np.zeros(phi_b.shape)
     Z0[:, :, affected], Z1[:, :, affected] = Z[inverse[:n]], Z[inverse[n:]]
-    if not core:
+    if not model.vibration_core:
         return phi_a, phi_b + Z1 - phi_a @ Z0
     Z0 += WV[inverse[:n]]
     Z1 += WV[inverse[n:]]
-    eye = np.eye(nc)
+    eye = np.eye(phi_a.shape[1])
     right = phi_a @ (eye - Y[inverse[:n]])
     left = eye + Y[inverse[n:]]
     return left @ right, left @ (phi_b - right @ Z0) + Z1

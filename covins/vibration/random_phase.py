@@ -56,10 +56,12 @@ response time 1 / nu of a tone changes it by a relative O(s2 / nu) (1e-4 for
 the seed's wander at 51 Hz) of a term that is itself ~1e-4 of the vibration
 error. The vibration in the core's f^n x tilt coupling: its sculling drift
 (zero frequency, so it does not average out) is carried by
-:mod:`covins.vibration.sculling`; its non-accumulating oscillations (Y, W, V
-of :func:`covins.vibration.oscillatory.fixed_phase_step`) are not, measured
-in docs/vibration.md (8.5e-6 of the position sigmas after 1 s, 1.6e-8 after
-60 s, at rest).
+:mod:`covins.vibration.sculling`; the start of the slow state they imply
+(x_slow(0) = (I - Y0)(x_c(0) - Z0 s)) by :mod:`covins.vibration.start_value`,
+which also sets the responses' start; the oscillations themselves at the
+output times (Y, W, V of :func:`covins.vibration.oscillatory.fixed_phase_step`)
+are not, measured in docs/vibration.md (1.6e-5 of the horizontal velocity
+sigmas after 1 s, 1.6e-8 after 60 s, at rest).
 """
 
 from __future__ import annotations

@@ -54,8 +54,9 @@ with time constant 4 / (|n|^2 s2), uncorrelated with the other groups
 Not carried: the fluctuation's second Neumann term and slope correction (a
 relative |A| / nu or rate / nu of it: 1e-11 of the sigmas at rest, 1.6e-7 in
 a turn, tests/test_vibration_sculling.py), and, outside this module, the
-non-accumulating oscillations Y, W, V of the fixed-phase form under random
-phases (docs/vibration.md measures that gap).
+non-accumulating oscillations Y, W, V of the fixed-phase form at the output
+times under random phases (docs/vibration.md measures that gap; the start
+of the slow state they imply is :mod:`covins.vibration.start_value`).
 """
 
 from __future__ import annotations
@@ -95,10 +96,17 @@ class ScullingTerms:
         State names: the sculling states and the ``vibration.<gyro>`` states
         (their regression on the rectified drift).
     weights : ndarray (T, 4, 3)
+    polynomials : dict
+        Each sculling state's and ``vibration.<gyro>`` state's name -> (the
+        sensor coefficient s_j it multiplies, the trigonometric polynomial
+        p(alpha) with state = s_j p; for ``vibration.<gyro>`` r_i - E r_i):
+        what the start value under random phases correlates with
+        (:mod:`covins.vibration.start_value`).
     """
 
     targets: tuple[str, ...]
     weights: np.ndarray
+    polynomials: dict = dataclasses.field(default_factory=dict, compare=False)
 
 
 # -- trigonometric polynomials in the phases: {exponents (3 K,): coefficient} -----------
@@ -292,7 +300,7 @@ def sculling_states(model, env, phases: str, diffusion_rate: float | None):
     from covins.models.states import ErrorState
 
     diffusing = phases == "diffusing"
-    targets, weights, states, rect_sigma = [], [], [], {}
+    targets, weights, states, rect_sigma, polynomials = [], [], [], {}, {}
     for name, items in sculling_variables(model, env).items():
         sigma = model.layout.state(name).sigma0
         groups = sorted({_group_of(n, diffusing) for _, p in items
@@ -305,9 +313,11 @@ def sculling_states(model, env, phases: str, diffusion_rate: float | None):
             cov = second - np.outer(mean, mean)
             qs = [k for k, lab in enumerate(labels) if lab != "rectified"]
             r = labels.index("rectified") if "rectified" in labels else None
+            beta = np.zeros(len(qs))
             if r is not None and cov[r, r] > 0:
                 axis = name.split(".")[1]
                 rect_sigma[axis] = sigma * math.sqrt(cov[r, r])
+                polynomials[f"vibration.{axis}"] = (name, _centred(polys[r], mean[r]))
                 beta = cov[qs, r] / cov[r, r]
                 targets.append(f"vibration.{axis}")
                 weights.append(_weights([labels[k] for k in qs], beta))
@@ -334,8 +344,22 @@ def sculling_states(model, env, phases: str, diffusion_rate: float | None):
                                          time_constant=tau))
                 targets.append(label)
                 weights.append(_weights(live_labels, v * scale[live] / ref))
-    terms = ScullingTerms(tuple(targets), np.array(weights).reshape(len(targets), 4, 3))
+                # the state is s_j ref v' diag(1 / scale) (xi - E xi - beta (r - E r))
+                poly: dict = {}
+                for x, k in zip(v / scale[live], np.array(qs)[live]):
+                    poly = _add(poly, _centred(polys[k], mean[k]), ref * x)
+                    j = qs.index(k)
+                    if r is not None and beta[j] != 0:
+                        poly = _add(poly, _centred(polys[r], mean[r]), -ref * x * beta[j])
+                polynomials[label] = (name, poly)
+    terms = ScullingTerms(tuple(targets), np.array(weights).reshape(len(targets), 4, 3),
+                          polynomials)
     return states, terms, rect_sigma
+
+
+def _centred(p: dict, mean: float) -> dict:
+    """p - mean."""
+    return _add(p, {tuple(0 for _ in next(iter(p))): -mean}) if p else p
 
 
 def _weights(labels, values) -> np.ndarray:

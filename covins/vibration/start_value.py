@@ -1,0 +1,492 @@
+"""The slow state's start under random phases, carried as initial entries.
+
+With fixed phases the propagator carries the vibration in the core's
+f^n x tilt coupling through x_c = (I + Y) x_slow + Z s
+(:func:`covins.vibration.oscillatory.fixed_phase_step`), so the slow state
+starts at
+
+    x_slow(0) = (I - Y0) (x_c(0) - Z0 s),    Z0 = Z0_lin + WV0,
+
+and the random-phase responses (:mod:`covins.vibration.random_phase`) carry
+only its part -Z0_lin s. What is left is the *start value*
+
+    delta(alpha) = G(alpha) x_o,    G = [0 | Y0 (Z0_lin + WV0) - WV0] - Y0 T_c,
+
+(x_o the independent initial values, x_c(0) = T_c x_o from the alignment
+map), a trigonometric polynomial in the phases, sum_m e^{j m.alpha} G_m,
+whose monomials m then propagate with the slow dynamics. Being a start
+value, it is carried exactly by the recursion's initial entries: for
+independent uniform phases (two terms correlate only on equal monomials;
+with coherent axes they correlate across axes, and the start value is not
+carried),
+
+- its phase-free part is a map of x_o, added to the alignment map:
+  x_c(0) = (T_c + Gbar) x_o;
+- its fluctuation is uncorrelated with x_o; its covariance goes into P_cc(0),
+  and its correlation with the random states that stand for phase monomials
+  (the ``vibration`` and ``vibration_sculling`` states z_q = s_j p_q(alpha))
+  into P_cz(0): E[delta z_q] = sigma_j^2 sum_{m, m'} G_m e_j p_q,m' E[e^{j (m + m').alpha}];
+- its monomials that are those of a unit response J_c (a tone on an axis, a
+  product of two tones) are folded into that response's start, where they
+  also meet its later oscillation (the projection on the response's
+  amplitudes; the orthogonal rest is fluctuation).
+
+For the budget, source j keeps its mean and the part of its fluctuation not
+explained by its random states z_q (regression), and z_q's source gets
+x_c(0) = beta_q z_q, beta_q = E[delta z_q] / Var(z_q).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["StartValue", "StartEntries", "start_value", "start_entries"]
+
+_ATT, _VEL = slice(6, 9), slice(3, 6)
+
+
+@dataclass(frozen=True)
+class StartValue:
+    """The start value's phase polynomial on the sensor states, before the
+    alignment map: delta = 2 Re sum_r e^{j m_r.alpha} c_r s_{j_r} - Y0 T_c x_o.
+
+    Attributes
+    ----------
+    exponents : ndarray (R, P) int
+        Monomials m_r (P phases, axis-major: axis a, tone l at a K + l), each
+        the first of its pair +-m (by :func:`_keys`), or 0.
+    column : ndarray (R,) int
+        Layout index of the sensor state j_r it multiplies.
+    coefficient : ndarray (R, n_c) complex
+        c_r (for m_r = 0, 2 Re c_r is the term).
+    tone_y : ndarray (P, n_c, n_c) complex
+        Coefficient of e^{j alpha_p} in Y0.
+    random_states : dict
+        The states that stand for phase monomials (:func:`_random_states`).
+    """
+
+    exponents: np.ndarray
+    column: np.ndarray
+    coefficient: np.ndarray
+    tone_y: np.ndarray
+    random_states: dict
+
+
+@dataclass(frozen=True)
+class StartEntries:
+    """What the start value changes in the recursion's initial state.
+
+    Attributes
+    ----------
+    shift : ndarray (n_c, n)
+        The mean, added to every alignment map's core rows.
+    fluctuation : ndarray (n, n_c, n_c)
+        Per initial value x_o,i, per unit variance: the covariance of its
+        fluctuation that is neither folded into a response nor explained by
+        a random state (it is uncorrelated with every other term).
+    regression : dict
+        Layout index of a random state z_q -> (that of its coefficient, beta_q (n_c,)).
+    responses : ndarray (n_c, 2 M)
+        The unit responses' start ([Re | Im]).
+    """
+
+    shift: np.ndarray
+    fluctuation: np.ndarray
+    regression: dict
+    responses: np.ndarray
+
+
+def _unit(P: int, p: int, sign: int = 1) -> np.ndarray:
+    e = np.zeros(P, dtype=np.int64)
+    e[p] = sign
+    return e
+
+
+def _tone_parts(model, drive, A, env):
+    """Per phase p = (axis a, tone l): f_p = C_s^n e_a A_al / 2 (3,), its
+    harmonic, and the coefficients of e^{j alpha_p} in Y and V
+    (:func:`covins.vibration.oscillatory.oscillating_parts` without the 2 Re):
+
+        Y_p = N(f_p / (j nu)^(1..3)),  V_p = -N_(1, 2, 3)(f_p / (j nu)^(2..4), B),
+
+    N the Neumann sum x0 + A x1 + A^2 x2 of [x .] (times B's tilt rows for V)."""
+    from covins.vibration.oscillatory import _skew
+
+    K = np.asarray(env.frequency).size
+    w0 = 2 * np.pi * env.frequency[0]
+    harmonic = np.rint(np.asarray(env.frequency) / env.frequency[0]).astype(int)
+    nc, P = A.shape[-1], 3 * K
+    c_sn, a1, a2 = drive.c_sn[0], A[0][:, _VEL], (A[0] @ A[0])[:, _VEL]
+    B = model.evaluate(drive).coupling[0]
+    cols = np.nonzero(np.any(B[_ATT] != 0, axis=0))[0]
+    Bt = B[_ATT][:, cols]
+    f = np.zeros((P, 3), dtype=complex)
+    h = np.zeros(P, dtype=np.int64)
+    Y = np.zeros((P, nc, nc), dtype=complex)
+    V = np.zeros((P, nc, B.shape[1]), dtype=complex)
+    t = float(drive.time[0])
+    for a in range(3):
+        for l in range(K):
+            p = a * K + l
+            jn = 1j * w0 * harmonic[l]
+            f[p] = c_sn[:, a] * env.amplitude[a, l] / 2 * np.exp(jn * t)
+            h[p] = harmonic[l]
+            x = [_skew(f[p] / jn**q) for q in range(1, 5)]
+            Y[p][:, _ATT] = a1 @ x[1] + a2 @ x[2]
+            Y[p][_VEL, _ATT] += x[0]
+            if cols.size:
+                v = 2 * (a1 @ (x[2] @ Bt)) + 3 * (a2 @ (x[3] @ Bt))
+                v[_VEL] += x[1] @ Bt
+                V[p][:, cols] = -v
+    return f, h, w0, Y, V
+
+
+def _tilt_monomials(model, drive, A, env):
+    """The tilt oscillation X_l = L^{-1} B_l of the vibrated blocks, monomial by
+    monomial (:func:`covins.vibration.oscillatory._tilt_terms`: two Neumann
+    terms): (exponents (R, P), harmonic (R,), layout column (R,), X (R, 3)),
+    X e^{j m.alpha} the oscillation of that column at the harmonic."""
+    from covins.models.blocks import unit_force_columns
+    from covins.vibration.oscillatory import _vibrated_blocks
+    from covins.vibration.rectification import PAIRS
+
+    K = np.asarray(env.frequency).size
+    P = 3 * K
+    w0 = 2 * np.pi * env.frequency[0]
+    harmonic = np.rint(np.asarray(env.frequency) / env.frequency[0]).astype(int)
+    layout = model.layout
+    c_sn, fbar, At = drive.c_sn[0], drive.f_s[0], A[0][_ATT]
+    amp = env.amplitude
+    exps, harm, cols, X = [], [], [], []
+
+    def add(m, k, col, u, row0, a):
+        """a u on rows row0.. at harmonic k: its tilt oscillation."""
+        jn = 1j * w0 * k
+        x = (At[:, row0:row0 + 3] @ u) / jn
+        if row0 == 6:
+            x = x + u
+        exps.append(m)
+        harm.append(k)
+        cols.append(col)
+        X.append(a * x / jn)
+
+    for block in _vibrated_blocks(model):
+        first = layout[block.name].start
+        if block.type.name == "gyro_g2":
+            for i in range(3):
+                a, b = PAIRS[i]
+                u = -c_sn[:, i]
+                for l in range(K):
+                    # fbar_a v~_b + v~_a fbar_b
+                    add(_unit(P, b * K + l), harmonic[l], first + i, u, 6, fbar[a] * amp[b, l] / 2)
+                    add(_unit(P, a * K + l), harmonic[l], first + i, u, 6, fbar[b] * amp[a, l] / 2)
+                    for m in range(K):
+                        pr = amp[a, l] * amp[b, m] / 4
+                        add(_unit(P, a * K + l) + _unit(P, b * K + m), harmonic[l] + harmonic[m],
+                            first + i, u, 6, pr)
+                        d = harmonic[l] - harmonic[m]
+                        if d > 0:
+                            add(_unit(P, a * K + l) - _unit(P, b * K + m), d, first + i, u, 6, pr)
+                        elif d < 0:
+                            add(_unit(P, b * K + m) - _unit(P, a * K + l), -d, first + i, u, 6, pr)
+        else:
+            unit = unit_force_columns(block.type)                      # (3 axes, 3, nb)
+            row0, sign = (6, -1.0) if block.type.target == "gyro" else (3, 1.0)
+            for ax in range(3):
+                for j in range(unit.shape[2]):
+                    u = sign * c_sn @ unit[ax, :, j]
+                    if not np.any(u):
+                        continue
+                    for l in range(K):
+                        add(_unit(P, ax * K + l), harmonic[l], first + j, u, row0, amp[ax, l] / 2)
+    if not exps:
+        return (np.zeros((0, P), dtype=np.int64), np.zeros(0, dtype=np.int64),
+                np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=complex))
+    return np.array(exps), np.array(harm), np.array(cols), np.array(X)
+
+
+def _pair_monomials(env, a: int, b: int, K: int) -> dict[float, list[tuple[np.ndarray, float]]]:
+    """Frequency (Hz, rounded) -> the product monomials of v_a v_b there and their
+    amplitudes (those of :func:`covins.vibration.random_phase._pair_weights`)."""
+    A, f = env.amplitude, np.asarray(env.frequency, dtype=float)
+    P = 3 * K
+    out: dict[float, list] = {}
+    for l in range(K):
+        for m in range(K):
+            out.setdefault(round(float(f[l] + f[m]), 9), []).append(
+                (_unit(P, a * K + l) + _unit(P, b * K + m), A[a, l] * A[b, m] / 4))
+            if l > m:
+                out.setdefault(round(float(f[l] - f[m]), 9), []).extend([
+                    (_unit(P, a * K + l) - _unit(P, b * K + m), A[a, l] * A[b, m] / 4),
+                    (_unit(P, b * K + l) - _unit(P, a * K + m), A[b, l] * A[a, m] / 4)])
+    return out
+
+
+def _keys(exps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two integer keys of each monomial's pair +-m and whether m is its
+    pair's second (the one with the larger keys): the exponents + 3 as octal
+    digits, half in each key (exact in a float product, below 2^53), so that
+    -m has the keys S - k (S those of the digits 6)."""
+    digits = np.atleast_2d(exps).astype(float) + 3.0
+    half = (digits.shape[1] + 1) // 2
+    scale = 8.0 ** np.arange(half)
+    s1, s2 = scale[:half], scale[:digits.shape[1] - half]
+    k1, k2 = digits[:, :half] @ s1, digits[:, half:] @ s2
+    n1, n2 = 6.0 * s1.sum() - k1, 6.0 * s2.sum() - k2
+    flip = (n1 < k1) | ((n1 == k1) & (n2 < k2))
+    return (np.where(flip, n1, k1).astype(np.int64), np.where(flip, n2, k2).astype(np.int64),
+            flip)
+
+
+def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
+    """The distinct pairs (+-m, column), each as the first of its pair with
+    the summed coefficients of both (a term at -m is conj(c) at m): grouped by
+    integer keys (three bits per exponent, |m_i| <= 3) rather than a sort of
+    the rows themselves. Returns exponents, columns, coefficients and the
+    keys (k1, k2 * 1024 + column) of the groups."""
+    if exps.size and np.abs(exps).max() > 3:
+        raise ValueError("start-value monomials beyond the third power of a tone")
+    k1, k2, flip = _keys(exps)
+    k2 = k2 * 1024 + np.asarray(cols, np.int64)
+    coef = np.where(flip[:, None], np.conj(coef), coef)
+    order = np.lexsort((k2, k1))
+    new = np.ones(order.size, dtype=bool)
+    new[1:] = (np.diff(k1[order]) != 0) | (np.diff(k2[order]) != 0)
+    starts = np.flatnonzero(new)
+    first = order[starts]
+    summed = np.add.reduceat(coef[order], starts, axis=0) if starts.size else coef[:0]
+    sign = np.where(flip[first], -1, 1)[:, None]
+    return exps[first] * sign, cols[first], summed, (k1[first], k2[first])
+
+
+def start_value(model, flight, terms) -> StartValue | None:
+    """The start value at t = 0 (module docstring), monomial by monomial;
+    None for coherent axes (not carried: its monomials then correlate
+    across axes).
+
+    delta = Y0 (Z0_lin + WV0) - WV0 - Y0 T_c x_o with, at the flight's first
+    point (its first phase),
+
+    - Y0 = 2 Re sum_p e^{j alpha_p} Y_p and V0 likewise (:func:`_tone_parts`);
+    - Z0_lin from the random-phase unit responses' slaved part y(0)
+      (:func:`covins.vibration.random_phase.slaved_responses`): a tone's
+      column at amplitude A_al / 2, a product column at each monomial's;
+    - W0 = 2 Re sum_q A^{q-1} sum f_p x X^(+-) / (j mu)^q per pair of a tone
+      p of f and a monomial of the tilt oscillation (:func:`_tilt_monomials`),
+      mu = nu_p +- nu != 0.
+
+    Y0 times WV0 is left out: WV0 lives on the velocity rows, and Y0 takes
+    tilts (its tilt rows are those of A's transport terms, 1e-7 of it).
+    """
+    from covins.models.core import core_dynamics
+    from covins.vibration.random_phase import slaved_responses
+
+    env = model.vibration_random
+    if np.any(np.asarray(env.coherence) > 0):
+        return None
+    K = np.asarray(env.frequency).size
+    P, nc = 3 * K, model.n_core
+    t = np.array([0.0])
+    drive = model.drive(flight.sample(t, phase=0))
+    A = core_dynamics(drive, model.earth, model.baro)
+    f, harm_p, w0, Yp, Vp = _tone_parts(model, drive, A, env)
+    a1, a2 = A[0][:, _VEL], (A[0] @ A[0])[:, _VEL]
+    parts_e, parts_c, parts_x = [], [], []               # exponents, columns, coefficients
+
+    # Z0_lin per monomial, from the unit responses' y at t = 0
+    y, inverse = slaved_responses(model, terms, flight, t, np.array([1.0]))
+    M = terms.n_columns
+    y0 = y[inverse[0]][:, :M] + 1j * y[inverse[0]][:, M:]                   # (nc, M)
+    ze, zc, zx = [], [], []
+    live = terms.live
+    for l in range(terms.linear_omega.size):
+        for c, (a, j) in enumerate(live):
+            ze.append(_unit(P, a * K + l))
+            zc.append(nc + int(terms.affected[j]))
+            zx.append(env.amplitude[a, l] / 2 * y0[:, l * len(live) + c])
+    freqs = np.round(terms.pair_omega / (2 * np.pi), 9)
+    from covins.vibration.rectification import PAIRS
+    for i in terms.gyros:
+        monomials = _pair_monomials(env, *PAIRS[i], K)
+        for f_idx, fr in enumerate(freqs):
+            col = terms.linear_omega.size * len(live) + f_idx * len(terms.gyros) + \
+                terms.gyros.index(i)
+            for m, amp in monomials.get(round(float(fr), 9), []):
+                ze.append(m)
+                zc.append(nc + int(terms.affected[terms.g2[i]]))
+                zx.append(amp * y0[:, col])
+    if ze:
+        ze, zc, zx = np.array(ze), np.array(zc), np.array(zx)
+        # Y0 Z0: (+-) e_p + theta, Y_p (or its conjugate) on Z's tilt rows
+        for sign in (1, -1):
+            Ys = Yp if sign > 0 else np.conj(Yp)
+            coef = np.einsum("pij,rj->pri", Ys[:, :, _ATT], zx[:, _ATT])        # (P, R, nc)
+            parts_e.append((sign * np.eye(P, dtype=np.int64)[:, None, :] + ze[None]).reshape(-1, P))
+            parts_c.append(np.broadcast_to(zc, (P, zc.size)).reshape(-1))
+            parts_x.append(coef.reshape(-1, nc))
+    # -V0: single monomials; on a random state z_q = s_j p_q(alpha) the
+    # products e_p + m of V_p with p_q's monomials, on s_j
+    randoms = _random_states(model)
+    vcols = np.nonzero(np.any(Vp != 0, axis=(0, 1)))[0]
+    plain = np.array([c for c in vcols if nc + c not in randoms], dtype=np.int64)
+    if plain.size:
+        parts_e.append(np.repeat(np.eye(P, dtype=np.int64), plain.size, axis=0))
+        parts_c.append(np.tile(nc + plain, P))
+        parts_x.append(-np.moveaxis(Vp[:, :, plain], 2, 1).reshape(-1, nc))
+    for c in vcols:
+        if nc + c not in randoms:
+            continue
+        j, poly = randoms[nc + c]
+        ms = np.array(list(poly.keys()), dtype=np.int64)
+        pc = np.array(list(poly.values()), dtype=complex)
+        parts_e.append((np.eye(P, dtype=np.int64)[:, None, :] + ms[None]).reshape(-1, P))
+        parts_c.append(np.full(P * ms.shape[0], j))
+        parts_x.append(-(Vp[:, None, :, c] * pc[None, :, None]).reshape(-1, nc))
+    # -W0: f_p x X^(+-) / (j mu)^q, Neumann sum in A
+    xe, xh, xc, X = _tilt_monomials(model, drive, A, env)
+    if xe.shape[0]:
+        phasor = np.exp(1j * w0 * xh * t[0])
+        for sign in (1, -1):
+            Xs = X * phasor[:, None] if sign > 0 else np.conj(X * phasor[:, None])
+            mu = w0 * (harm_p[:, None] + sign * xh[None, :])                  # (P, R)
+            ok = harm_p[:, None] + sign * xh[None, :] != 0
+            inv = np.where(ok, 1.0 / (1j * np.where(ok, mu, 1.0)), 0.0)
+            cross = np.cross(f[:, None, :], Xs[None, :, :])                   # (P, R, 3)
+            S = [cross * (inv ** q)[..., None] for q in (1, 2, 3)]
+            w = S[1] @ a1.T + S[2] @ a2.T
+            w[..., _VEL] += S[0]
+            parts_e.append((np.eye(P, dtype=np.int64)[:, None, :] + sign * xe[None]).reshape(-1, P))
+            parts_c.append(np.broadcast_to(xc, (P, xc.size)).reshape(-1))
+            parts_x.append(-w.reshape(-1, nc))
+    if parts_e:
+        exps, coef = np.concatenate(parts_e), np.concatenate(parts_x)
+        cols = np.concatenate(parts_c)
+        keep = np.any(coef != 0, axis=1)
+        exps, cols, coef, _ = _summed(exps[keep], cols[keep], coef[keep])
+        coef[~np.any(exps != 0, axis=1)] = coef[~np.any(exps != 0, axis=1)].real   # 2 Re c
+    else:
+        exps, cols, coef = (np.zeros((0, P), dtype=np.int64), np.zeros(0, dtype=np.int64),
+                            np.zeros((0, nc), dtype=complex))
+    return StartValue(exps, cols, coef, Yp, randoms)
+
+
+def _random_states(model) -> dict[int, tuple[int, dict]]:
+    """The states that stand for phase monomials: layout index -> (layout index
+    of the coefficient s_j, polynomial p with state = s_j p): ``vibration.<gyro>``
+    = D_i (r_i - E r_i) and the sculling states
+    (:attr:`covins.vibration.sculling.ScullingTerms.polynomials`)."""
+    layout, terms = model.layout, model.vibration_sculling
+    names = set(layout.names)
+    return {layout.index(name): (layout.index(coefficient), poly)
+            for name, (coefficient, poly) in (terms.polynomials if terms else {}).items()
+            if name in names and coefficient in names}
+
+
+def start_entries(model, start: StartValue, terms, T: np.ndarray,
+                  weights: np.ndarray) -> StartEntries:
+    """The recursion's initial entries of the start value (module docstring)
+    for the alignment maps T (K, n, n) with weights w (K,), independent
+    uniform phases: E[e^{j m.alpha}] is 1 for m = 0 and 0 otherwise, so each
+    pair of monomials +-m with its coefficient c (per initial value) adds
+    2 Re(c c^H) to the covariance and correlates only with terms of the same
+    monomials.
+    """
+    from covins.vibration.rectification import PAIRS
+
+    env = model.vibration_random
+    nc, n = model.n_core, model.layout.size
+    K = np.asarray(env.frequency).size
+    P = 3 * K
+    w = np.asarray(weights, dtype=float)
+    # the maps enter through -Y_p T_k (single monomials): their mean over the
+    # maps is an entry like the others, their spread over the maps, per
+    # column i, V_i = sum_k w_k t_ki t_ki' - tbar_i tbar_i', adds
+    # 2 Re(Y_p V_i Y_p^H) to the fluctuation whatever else the monomial meets
+    Tc = T[:, :nc]
+    tbar = np.einsum("k,kij->ij", w, Tc)
+    spread = np.einsum("k,kai,kbi->iab", w, Tc, Tc) - np.einsum("ai,bi->iab", tbar, tbar)
+    reach = np.nonzero(np.any(tbar != 0, axis=0) | np.any(spread != 0, axis=(1, 2)))[0]
+    ye = np.repeat(np.eye(P, dtype=np.int64), reach.size, axis=0)
+    yc = np.tile(reach, P)
+    yx = -np.einsum("pij,jr->pri", start.tone_y, tbar[:, reach]).reshape(-1, nc)
+    exps, cols, C, (k1, k2) = _summed(np.concatenate([start.exponents, ye]),
+                                      np.concatenate([start.column, yc]),
+                                      np.concatenate([start.coefficient, yx]))
+    where = {(a, b): r for r, (a, b) in enumerate(zip(k1.tolist(), k2.tolist()))}
+
+    fluct = np.zeros((n, nc, nc))
+    Yv = start.tone_y[None] @ spread[reach][:, None]                        # (i, P, nc, nc)
+    fluct[reach] += 2 * np.einsum("ipab,pcb->iac", Yv, np.conj(start.tone_y)).real
+    shift = np.zeros((nc, n))
+    zero = ~np.any(exps != 0, axis=1)
+    np.add.at(shift.T, cols[zero], 2 * C[zero].real)
+    C[zero] = 0.0
+
+    def lookup(ms, col):
+        """Entry rows (-1: none) of monomials ms (L, P) on columns col, and
+        whether each is its pair's second (the entry holds the conjugate)."""
+        ms = np.atleast_2d(np.asarray(ms, dtype=np.int64))
+        if not ms.size:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
+        a, b, flip = _keys(ms)
+        b = b * 1024 + col
+        rows = np.array([where.get(k, -1) for k in zip(a.tolist(), b.tolist())], dtype=np.int64)
+        return rows, flip
+
+    J = np.zeros((nc, terms.n_columns), dtype=complex)
+
+    def fold(column: int, monomial_amps, state: int):
+        """J_c += sum_theta amp_theta c_theta / W (W = sum amp^2); the part of
+        the monomials' variance J_c does not carry stays fluctuation."""
+        if not monomial_amps:
+            return
+        rows, flips = lookup([m for m, _ in monomial_amps], state)
+        amps = np.array([amp for _, amp in monomial_amps])
+        ok = (rows >= 0) & (amps != 0)
+        if not ok.any():
+            return
+        rows, flips, amps = rows[ok], flips[ok], amps[ok]
+        W = float(np.sum(amps**2))
+        c = C[rows]                                             # (R, nc)
+        c = np.where(flips[:, None], np.conj(c), c)
+        h = amps @ c / W
+        J[:, column] = h
+        fluct[state] += 2 * (c.T @ np.conj(c) - W * np.outer(h, np.conj(h))).real
+        C[rows] = 0.0
+
+    live = terms.live
+    for l in range(terms.linear_omega.size):
+        for c, (a, j) in enumerate(live):
+            fold(l * len(live) + c, [(_unit(P, a * K + l), env.amplitude[a, l] / 2)],
+                 nc + int(terms.affected[j]))
+    freqs = np.round(terms.pair_omega / (2 * np.pi), 9)
+    for i in terms.gyros:
+        monomials = _pair_monomials(env, *PAIRS[i], K)
+        for f_idx, fr in enumerate(freqs):
+            column = (terms.linear_omega.size * len(live) + f_idx * len(terms.gyros)
+                      + terms.gyros.index(i))
+            fold(column, monomials.get(round(float(fr), 9), []),
+                 nc + int(terms.affected[terms.g2[i]]))
+
+    regression = {}
+    sigma2 = np.array([s.sigma0 ** 2 for s in model.layout.states])
+    for q, (j, poly) in start.random_states.items():
+        var_p = sum(abs(c) ** 2 for c in poly.values())
+        if var_p <= 0 or sigma2[j] <= 0:
+            continue
+        # E[delta z_q] / sigma_j^2 = 2 Re sum c_m p_-m, each pair once (at its first)
+        pcs = np.array(list(poly.values()), dtype=complex)
+        rows, flips = lookup(-np.array(list(poly.keys()), dtype=np.int64), j)
+        ok = (rows >= 0) & ~flips
+        cross = 2 * (pcs[ok] @ C[rows[ok]]).real
+        beta = cross / var_p                        # Var z_q = sigma_j^2 var_p
+        regression[q] = (j, beta)
+        fluct[j] -= np.outer(beta, beta) * var_p
+    # the rest: each pair +-m uncorrelated with all but itself
+    for col in np.unique(cols):
+        c = C[cols == col]
+        fluct[col] += 2 * (c.T @ np.conj(c)).real
+    responses = np.concatenate([J.real, J.imag], axis=1)
+    return StartEntries(shift, fluct, regression, responses)
