@@ -232,14 +232,13 @@ def test_independent_phases_have_no_first_order_sculling_mean():
     assert phase_moment(coherent, n)[1] == pytest.approx(0.7 * np.exp(0.3j), rel=1e-12)
 
 
-def _full_phase_average_gaps(case: str, times: np.ndarray) -> dict[str, np.ndarray]:
-    """Relative difference of every study output, uniform phases against the
-    exact phase average of fixed-phase runs with every term (one tone per
-    axis: with Y the state is of degree <= 2 in each phase, P of degree <= 4,
-    so 5 points per phase, 125 runs, are exact; 5 and 7 points agree to
-    4e-15), at ``times``."""
-    from covins.covariance.outputs import output_sigma
-
+def full_phase_average(case: str, times: np.ndarray):
+    """The exact phase average of fixed-phase runs with every term, one tone
+    per axis (with Y the state is of degree <= 2 in each phase, P of degree
+    <= 4, so 5 points per phase, 125 runs, are exact; 5 and 7 points agree
+    to 4e-15), at rest (vibration-15min) or in the C-130A's turn to 180:
+    (its result at ``times``, the study outputs, the model without vibration,
+    the flight, the environment, propagate's keywords)."""
     if case == "rest":
         study = load_study("vibration-15min")
         outputs, base, flight, kw = study.outputs, _bare(study.model), study.flight, {}
@@ -255,6 +254,15 @@ def _full_phase_average_gaps(case: str, times: np.ndarray) -> dict[str, np.ndarr
     P = acc / 125
     reference = dataclasses.replace(last, core_cov=P, state_var=np.concatenate(
         [np.diagonal(P, axis1=1, axis2=2), last.state_var[:, P.shape[1]:]], axis=1))
+    return reference, outputs, base, flight, env, kw
+
+
+def _full_phase_average_gaps(case: str, times: np.ndarray) -> dict[str, np.ndarray]:
+    """Relative difference of every study output, uniform phases against
+    :func:`full_phase_average`, at ``times``."""
+    from covins.covariance.outputs import output_sigma
+
+    reference, outputs, base, flight, env, kw = full_phase_average(case, times)
     ours = propagate(with_vibration(base, env, "uniform"), flight, times, budget=False, **kw)
     return {o: output_sigma(ours, o) / output_sigma(reference, o) - 1 for o in outputs}
 

@@ -111,3 +111,33 @@ def test_budget_with_the_start_value_adds_up_to_the_total(phases):
     total = np.diagonal(result.core_cov, axis1=1, axis2=2)
     parts = result.source_core_var.sum(axis=1)
     assert np.max(np.abs(parts / total - 1)) < 1e-12
+
+
+@pytest.mark.parametrize("case", ["rest", "turn"])
+def test_carried_state_and_output_oscillations_make_the_exact_phase_average(case, monkeypatch):
+    """A closure check of what the propagator carries under uniform phases:
+    its covariance plus the oscillations at the output times formed from its
+    own carried state (tests/_output_oscillations.py) equals the exact
+    125-run phase average of fixed-phase runs on every core sigma at 1, 2, 5,
+    20 and 60 s, at rest within 1e-9 (measured 1.4e-10, the vertical velocity
+    after 1 s) and in the turn to 180 within 3e-7 (measured 1.6e-7, the east
+    velocity after 2 s: the sculling fluctuation's slope correction, not
+    carried, tests/test_vibration_sculling.py). Without the start value the
+    same closure is off by 0.84 at rest (the altitude) and 8.2e-4 in the turn."""
+    from _output_oscillations import with_output_oscillations
+    from test_vibration_sculling import full_phase_average
+
+    import covins.vibration.start_value as start_value_module
+
+    times = np.array([1.0, 2.0, 5.0, 20.0, 60.0])
+    reference, _, base, flight, env, kw = full_phase_average(case, times)
+    model = with_vibration(base, env, "uniform")
+    want = np.sqrt(np.diagonal(reference.core_cov, axis1=1, axis2=2))
+
+    def gap():
+        P = with_output_oscillations(model, flight, times, **kw)
+        return np.max(np.abs(np.sqrt(np.diagonal(P, axis1=1, axis2=2)) / want - 1))
+
+    assert gap() < (1e-9 if case == "rest" else 3e-7)
+    monkeypatch.setattr(start_value_module, "start_value", lambda *a: None)
+    assert gap() > 1e-6

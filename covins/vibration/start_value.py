@@ -90,12 +90,16 @@ class StartEntries:
         Layout index of a random state z_q -> (that of its coefficient, beta_q (n_c,)).
     responses : ndarray (n_c, 2 M)
         The unit responses' start ([Re | Im]).
+    rest : tuple
+        (exponents, columns, coefficients) of the monomials in the fluctuation
+        that meet no carried term.
     """
 
     shift: np.ndarray
     fluctuation: np.ndarray
     regression: dict
     responses: np.ndarray
+    rest: tuple = ()
 
 
 def _unit(P: int, p: int, sign: int = 1) -> np.ndarray:
@@ -489,4 +493,6 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
         c = C[cols == col]
         fluct[col] += 2 * (c.T @ np.conj(c)).real
     responses = np.concatenate([J.real, J.imag], axis=1)
-    return StartEntries(shift, fluct, regression, responses)
+    live_rows = np.any(C != 0, axis=1)
+    return StartEntries(shift, fluct, regression, responses,
+                        (exps[live_rows], cols[live_rows], C[live_rows]))
