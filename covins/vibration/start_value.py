@@ -254,10 +254,18 @@ def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
         raise ValueError("start-value monomials beyond the third power of a tone")
     k1, k2, flip = _keys(exps)
     k2 = k2 * 1024 + np.asarray(cols, np.int64)
-    coef = np.where(flip[:, None], np.conj(coef), coef)
-    order = np.lexsort((k2, k1))
-    new = np.ones(order.size, dtype=bool)
-    new[1:] = (np.diff(k1[order]) != 0) | (np.diff(k2[order]) != 0)
+    coef = coef.copy()
+    coef[flip] = np.conj(coef[flip])
+    # one sort on a mix of the two keys (wrapping int64 arithmetic), then a
+    # check that equal mixes are equal keys (else the exact two-key sort)
+    with np.errstate(over="ignore"):
+        mix = k1 * np.int64(0x9E3779B1) + k2
+    order = np.argsort(mix, kind="stable")
+    same = np.diff(mix[order]) == 0
+    if np.any(same & ((np.diff(k1[order]) != 0) | (np.diff(k2[order]) != 0))):
+        order = np.lexsort((k2, k1))
+        same = (np.diff(k1[order]) == 0) & (np.diff(k2[order]) == 0)
+    new = np.concatenate([[True], ~same])
     starts = np.flatnonzero(new)
     first = order[starts]
     summed = np.add.reduceat(coef[order], starts, axis=0) if starts.size else coef[:0]
