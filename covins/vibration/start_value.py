@@ -103,7 +103,7 @@ class StartEntries:
 
 
 def _unit(P: int, p: int, sign: int = 1) -> np.ndarray:
-    e = np.zeros(P, dtype=np.int64)
+    e = np.zeros(P, dtype=np.int8)
     e[p] = sign
     return e
 
@@ -206,7 +206,7 @@ def _tilt_monomials(model, drive, A, env):
                     for l in range(K):
                         add(_unit(P, ax * K + l), harmonic[l], first + j, u, row0, amp[ax, l] / 2)
     if not exps:
-        return (np.zeros((0, P), dtype=np.int64), np.zeros(0, dtype=np.int64),
+        return (np.zeros((0, P), dtype=np.int8), np.zeros(0, dtype=np.int64),
                 np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=complex))
     return np.array(exps), np.array(harm), np.array(cols), np.array(X)
 
@@ -268,9 +268,51 @@ def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
     new = np.concatenate([[True], ~same])
     starts = np.flatnonzero(new)
     first = order[starts]
-    summed = np.add.reduceat(coef[order], starts, axis=0) if starts.size else coef[:0]
-    sign = np.where(flip[first], -1, 1)[:, None]
+    gathered = coef[order]
+    summed = gathered[starts]       # most groups are single: add the others to them
+    np.add.at(summed, (np.cumsum(new) - 1)[~new], gathered[~new])
+    sign = np.where(flip[first], -1, 1).astype(np.int8)[:, None]
     return exps[first] * sign, cols[first], summed, (k1[first], k2[first])
+
+
+class _Table:
+    """Row lookup of (monomial, column) entries, each pair +-m under its first
+    (by :func:`_keys`): one sorted integer mix of the two keys, checked on the
+    keys themselves."""
+
+    def __init__(self, exps: np.ndarray, cols: np.ndarray):
+        self.k1, self.k2 = self._keys(exps, cols)[:2]
+        self.mix = self._mix(self.k1, self.k2)
+        self.order = np.argsort(self.mix, kind="stable")
+        self.sorted = self.mix[self.order]
+        self.exact = None                  # two mixes alike: look the keys up instead
+        if np.any(np.diff(self.sorted) == 0):
+            self.exact = {k: r for r, k in enumerate(zip(self.k1.tolist(), self.k2.tolist()))}
+
+    @staticmethod
+    def _keys(exps, cols):
+        k1, k2, flip = _keys(exps)
+        return k1, k2 * 1024 + np.asarray(cols, np.int64), flip
+
+    @staticmethod
+    def _mix(k1, k2):
+        with np.errstate(over="ignore"):
+            return k1 * np.int64(0x9E3779B1) + k2
+
+    def rows(self, exps, cols) -> tuple[np.ndarray, np.ndarray]:
+        """Entry rows (-1: none) of monomials exps (L, P) on columns cols, and
+        whether each is its pair's second (the entry holds the conjugate)."""
+        exps = np.atleast_2d(np.asarray(exps, dtype=np.int8))
+        if not exps.size or not self.sorted.size:
+            return np.full(exps.shape[0], -1, dtype=np.int64), np.zeros(exps.shape[0], bool)
+        k1, k2, flip = self._keys(exps, np.broadcast_to(cols, exps.shape[:1]))
+        if self.exact is not None:
+            return np.array([self.exact.get(k, -1) for k in zip(k1.tolist(), k2.tolist())],
+                            dtype=np.int64), flip
+        at = np.minimum(np.searchsorted(self.sorted, self._mix(k1, k2)), self.sorted.size - 1)
+        row = self.order[at]
+        hit = (self.k1[row] == k1) & (self.k2[row] == k2)
+        return np.where(hit, row, -1), flip
 
 
 def start_value(model, flight, terms) -> StartValue | None:
@@ -335,7 +377,7 @@ def start_value(model, flight, terms) -> StartValue | None:
         for sign in (1, -1):
             Ys = Yp if sign > 0 else np.conj(Yp)
             coef = np.einsum("pij,rj->pri", Ys[:, :, _ATT], zx[:, _ATT])        # (P, R, nc)
-            parts_e.append((sign * np.eye(P, dtype=np.int64)[:, None, :] + ze[None]).reshape(-1, P))
+            parts_e.append((sign * np.eye(P, dtype=np.int8)[:, None, :] + ze[None]).reshape(-1, P))
             parts_c.append(np.broadcast_to(zc, (P, zc.size)).reshape(-1))
             parts_x.append(coef.reshape(-1, nc))
     # -V0: single monomials; on a random state z_q = s_j p_q(alpha) the
@@ -344,16 +386,16 @@ def start_value(model, flight, terms) -> StartValue | None:
     vcols = np.nonzero(np.any(Vp != 0, axis=(0, 1)))[0]
     plain = np.array([c for c in vcols if nc + c not in randoms], dtype=np.int64)
     if plain.size:
-        parts_e.append(np.repeat(np.eye(P, dtype=np.int64), plain.size, axis=0))
+        parts_e.append(np.repeat(np.eye(P, dtype=np.int8), plain.size, axis=0))
         parts_c.append(np.tile(nc + plain, P))
         parts_x.append(-np.moveaxis(Vp[:, :, plain], 2, 1).reshape(-1, nc))
     for c in vcols:
         if nc + c not in randoms:
             continue
         j, poly = randoms[nc + c]
-        ms = np.array(list(poly.keys()), dtype=np.int64)
+        ms = np.array(list(poly.keys()), dtype=np.int8)
         pc = np.array(list(poly.values()), dtype=complex)
-        parts_e.append((np.eye(P, dtype=np.int64)[:, None, :] + ms[None]).reshape(-1, P))
+        parts_e.append((np.eye(P, dtype=np.int8)[:, None, :] + ms[None]).reshape(-1, P))
         parts_c.append(np.full(P * ms.shape[0], j))
         parts_x.append(-(Vp[:, None, :, c] * pc[None, :, None]).reshape(-1, nc))
     # -W0: f_p x X^(+-) / (j mu)^q, Neumann sum in A
@@ -369,7 +411,7 @@ def start_value(model, flight, terms) -> StartValue | None:
             S = [cross * (inv ** q)[..., None] for q in (1, 2, 3)]
             w = S[1] @ a1.T + S[2] @ a2.T
             w[..., _VEL] += S[0]
-            parts_e.append((np.eye(P, dtype=np.int64)[:, None, :] + sign * xe[None]).reshape(-1, P))
+            parts_e.append((np.eye(P, dtype=np.int8)[:, None, :] + sign * xe[None]).reshape(-1, P))
             parts_c.append(np.broadcast_to(xc, (P, xc.size)).reshape(-1))
             parts_x.append(-w.reshape(-1, nc))
     if parts_e:
@@ -379,7 +421,7 @@ def start_value(model, flight, terms) -> StartValue | None:
         exps, cols, coef, _ = _summed(exps[keep], cols[keep], coef[keep])
         coef[~np.any(exps != 0, axis=1)] = coef[~np.any(exps != 0, axis=1)].real   # 2 Re c
     else:
-        exps, cols, coef = (np.zeros((0, P), dtype=np.int64), np.zeros(0, dtype=np.int64),
+        exps, cols, coef = (np.zeros((0, P), dtype=np.int8), np.zeros(0, dtype=np.int64),
                             np.zeros((0, nc), dtype=complex))
     return StartValue(exps, cols, coef, Yp, randoms)
 
@@ -420,13 +462,24 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
     tbar = np.einsum("k,kij->ij", w, Tc)
     spread = np.einsum("k,kai,kbi->iab", w, Tc, Tc) - np.einsum("ai,bi->iab", tbar, tbar)
     reach = np.nonzero(np.any(tbar != 0, axis=0) | np.any(spread != 0, axis=(1, 2)))[0]
-    ye = np.repeat(np.eye(P, dtype=np.int64), reach.size, axis=0)
+    table = _Table(start.exponents, start.column)
+    C = start.coefficient.copy()
+    exps, cols = start.exponents, start.column
+    # -Y_p tbar on the reached columns: added to the entries of the same
+    # monomial and column, new entries for the others
+    ye = np.repeat(np.eye(P, dtype=np.int8), reach.size, axis=0)
     yc = np.tile(reach, P)
     yx = -np.einsum("pij,jr->pri", start.tone_y, tbar[:, reach]).reshape(-1, nc)
-    exps, cols, C, (k1, k2) = _summed(np.concatenate([start.exponents, ye]),
-                                      np.concatenate([start.column, yc]),
-                                      np.concatenate([start.coefficient, yx]))
-    where = {(a, b): r for r, (a, b) in enumerate(zip(k1.tolist(), k2.tolist()))}
+    rows, flips = table.rows(ye, yc)
+    yx = np.where(flips[:, None], np.conj(yx), yx)
+    found = rows >= 0
+    np.add.at(C, rows[found], yx[found])
+    if not found.all():
+        sign = np.where(flips[~found], -1, 1)[:, None]
+        exps = np.concatenate([exps, ye[~found] * sign])
+        cols = np.concatenate([cols, yc[~found]])
+        C = np.concatenate([C, yx[~found]])
+        table = _Table(exps, cols)
 
     fluct = np.zeros((n, nc, nc))
     Yv = start.tone_y[None] @ spread[reach][:, None]                        # (i, P, nc, nc)
@@ -436,51 +489,49 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
     np.add.at(shift.T, cols[zero], 2 * C[zero].real)
     C[zero] = 0.0
 
-    def lookup(ms, col):
-        """Entry rows (-1: none) of monomials ms (L, P) on columns col, and
-        whether each is its pair's second (the entry holds the conjugate)."""
-        ms = np.atleast_2d(np.asarray(ms, dtype=np.int64))
-        if not ms.size:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
-        a, b, flip = _keys(ms)
-        b = b * 1024 + col
-        rows = np.array([where.get(k, -1) for k in zip(a.tolist(), b.tolist())], dtype=np.int64)
-        return rows, flip
-
-    J = np.zeros((nc, terms.n_columns), dtype=complex)
-
-    def fold(column: int, monomial_amps, state: int):
-        """J_c += sum_theta amp_theta c_theta / W (W = sum amp^2); the part of
-        the monomials' variance J_c does not carry stays fluctuation."""
-        if not monomial_amps:
-            return
-        rows, flips = lookup([m for m, _ in monomial_amps], state)
-        amps = np.array([amp for _, amp in monomial_amps])
-        ok = (rows >= 0) & (amps != 0)
-        if not ok.any():
-            return
-        rows, flips, amps = rows[ok], flips[ok], amps[ok]
-        W = float(np.sum(amps**2))
-        c = C[rows]                                             # (R, nc)
-        c = np.where(flips[:, None], np.conj(c), c)
-        h = amps @ c / W
-        J[:, column] = h
-        fluct[state] += 2 * (c.T @ np.conj(c) - W * np.outer(h, np.conj(h))).real
-        C[rows] = 0.0
-
+    # the unit responses' monomials: (response column, monomial, amplitude, state)
+    fold_col, fold_m, fold_amp, fold_state = [], [], [], []
     live = terms.live
     for l in range(terms.linear_omega.size):
         for c, (a, j) in enumerate(live):
-            fold(l * len(live) + c, [(_unit(P, a * K + l), env.amplitude[a, l] / 2)],
-                 nc + int(terms.affected[j]))
+            fold_col.append(l * len(live) + c)
+            fold_m.append(_unit(P, a * K + l))
+            fold_amp.append(env.amplitude[a, l] / 2)
+            fold_state.append(nc + int(terms.affected[j]))
     freqs = np.round(terms.pair_omega / (2 * np.pi), 9)
     for i in terms.gyros:
         monomials = _pair_monomials(env, *PAIRS[i], K)
         for f_idx, fr in enumerate(freqs):
             column = (terms.linear_omega.size * len(live) + f_idx * len(terms.gyros)
                       + terms.gyros.index(i))
-            fold(column, monomials.get(round(float(fr), 9), []),
-                 nc + int(terms.affected[terms.g2[i]]))
+            for m, amp in monomials.get(round(float(fr), 9), []):
+                fold_col.append(column)
+                fold_m.append(m)
+                fold_amp.append(amp)
+                fold_state.append(nc + int(terms.affected[terms.g2[i]]))
+    J = np.zeros((nc, terms.n_columns), dtype=complex)
+    if fold_col:
+        # J_c += sum_theta amp_theta c_theta / W_c (W_c = sum amp^2 over the
+        # column's monomials); what J_c does not carry stays fluctuation
+        fcol, famp, fstate = np.array(fold_col), np.array(fold_amp), np.array(fold_state)
+        rows, flips = table.rows(np.array(fold_m), fstate)
+        ok = (rows >= 0) & (famp != 0)
+        fcol, famp, fstate, rows, flips = fcol[ok], famp[ok], fstate[ok], rows[ok], flips[ok]
+        c = C[rows]
+        c = np.where(flips[:, None], np.conj(c), c)
+        W = np.zeros(terms.n_columns)
+        np.add.at(W, fcol, famp**2)
+        hsum = np.zeros((terms.n_columns, nc), dtype=complex)
+        np.add.at(hsum, fcol, famp[:, None] * c)
+        used = np.unique(fcol)
+        h = hsum[used] / W[used, None]
+        J[:, used] = h.T
+        col_state = np.zeros(terms.n_columns, dtype=np.int64)
+        col_state[fcol] = fstate
+        np.add.at(fluct, fstate, 2 * np.einsum("ri,rj->rij", c, np.conj(c)).real)
+        np.add.at(fluct, col_state[used],
+                  -2 * W[used, None, None] * np.einsum("ri,rj->rij", h, np.conj(h)).real)
+        C[rows] = 0.0
 
     regression = {}
     sigma2 = np.array([s.sigma0 ** 2 for s in model.layout.states])
@@ -490,7 +541,7 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
             continue
         # E[delta z_q] / sigma_j^2 = 2 Re sum c_m p_-m, each pair once (at its first)
         pcs = np.array(list(poly.values()), dtype=complex)
-        rows, flips = lookup(-np.array(list(poly.keys()), dtype=np.int64), j)
+        rows, flips = table.rows(-np.array(list(poly.keys()), dtype=np.int8), j)
         ok = (rows >= 0) & ~flips
         cross = 2 * (pcs[ok] @ C[rows[ok]]).real
         beta = cross / var_p                        # Var z_q = sigma_j^2 var_p
