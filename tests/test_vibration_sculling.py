@@ -9,8 +9,11 @@ trigonometric polynomial of degree <= 2 in each phase (the sculling drift is
 linear in e^{j (alpha_b - alpha_c)}, the sensor columns' oscillation in
 e^{j alpha_a}), so its average over a 3-point grid per phase is exactly the
 expectation over independent uniform phases: a route that shares nothing
-with the phase-moment algebra of covins.vibration.sculling. What Y, W, V add
-under random phases is not carried (docs/vibration.md measures it).
+with the phase-moment algebra of covins.vibration.sculling. With Y, W, V the
+reference is the 5-point grid per phase (the full-phase-average tests at
+the end): random phases carry the slow state's start they imply
+(covins.vibration.start_value) but not their oscillation at the output
+times (docs/vibration.md measures it).
 """
 
 from __future__ import annotations
