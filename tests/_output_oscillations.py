@@ -31,7 +31,6 @@ import covins.vibration.random_phase as random_phase
 import covins.vibration.start_value as sv
 from covins.models.alignment import alignment_maps
 from covins.models.core import core_dynamics
-from covins.vibration.rectification import PAIRS
 
 
 def _canonical_key(m: np.ndarray, x: np.ndarray):
@@ -91,19 +90,7 @@ def with_output_oscillations(model, flight, times, **kw) -> np.ndarray:
     P, M = 3 * K, terms.n_columns
     sigma2 = np.array([s.sigma0 ** 2 for s in model.layout.states])
     randoms = sv._random_states(model)
-    live = terms.live
-    monomials = []                                    # (response column, monomial, amp, state)
-    for l in range(terms.linear_omega.size):
-        for c, (a, j) in enumerate(live):
-            monomials.append((l * len(live) + c, sv._unit(P, a * K + l), env.amplitude[a, l] / 2,
-                              nc + int(terms.affected[j])))
-    freqs = np.round(terms.pair_omega / (2 * np.pi), 9)
-    for i in terms.gyros:
-        pairs = sv._pair_monomials(env, *PAIRS[i], K)
-        for f, fr in enumerate(freqs):
-            col = terms.linear_omega.size * len(live) + f * len(terms.gyros) + terms.gyros.index(i)
-            for m, amp in pairs.get(round(float(fr), 9), []):
-                monomials.append((col, m, amp, nc + int(terms.affected[terms.g2[i]])))
+    monomials = list(zip(*sv._response_monomials(model, terms)))   # (column, monomial, amp, state)
     Pss = np.diag(sigma2)
     plain = np.array([c for c in range(nc, n) if c not in randoms])
     out = []

@@ -112,7 +112,7 @@ def internal_grid(flight, times: np.ndarray, max_step: float, max_angle: float) 
     return full
 
 
-def _initial_state(model: ErrorModel, flight, sources, start=None):
+def _initial_state(model: ErrorModel, maps, sources, start=None):
     """P0 (n x n), each single-state source's initial (P_cc, p_cs, p_ss) and
     a square root R (nc + 1, K + nc) of its joint covariance [[P_cc, p_cs],
     [p_cs', p_ss]] = R R' (:func:`covins.covariance._recursion.source_factors`),
@@ -120,15 +120,15 @@ def _initial_state(model: ErrorModel, flight, sources, start=None):
     random-phase unit responses' start (None without).
 
     A source j starts with sigma_j^2 sum_k w_k t_k t_k' (t_k = T_k e_j) over the
-    alignment maps, so the sources add up to P0 also for a random heading; a
+    alignment maps ``maps`` = (T, w) (:func:`covins.models.alignment.alignment_maps`
+    at the flight's start), so the sources add up to P0 also for a random heading; a
     block source with the sum of that over its states. With random-phase
     vibration in the core coupling, ``start`` (:class:`covins.vibration.start_value.StartValue`)
     adds the slow state's start value: its mean and its regression on the
     random states to the maps, its fluctuation sigma_j^2 C_j to P_cc
     (:func:`covins.vibration.start_value.start_entries`).
     """
-    traj0 = flight.sample(np.array([0.0]))
-    T, weights = alignment_maps(model, traj0)       # once: P0 and the sources share it
+    T, weights = maps                               # P0 and the sources share them
     nc, n = model.n_core, model.layout.size
     sigma2_all = np.array([s.sigma0 ** 2 for s in model.layout.states])
     fluct, responses = np.zeros((n, nc, nc)), None
@@ -340,20 +340,21 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     # our own already share the cores); the random-phase start value is formed
     # in the other while the first chunk is discretised
     with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(max_workers=2) as pool:
-        start = None
+        start_job = None
         if terms is not None and model.vibration_sculling is not None:   # the core coupling too
             from covins.vibration.start_value import start_value
 
-            start = pool.submit(start_value, model, flight, terms)
-        base = _initial_state(model, flight, sources)       # the state at t = 0
+            start_job = pool.submit(start_value, model, flight, terms)
+        maps = alignment_maps(model, flight.sample(np.array([0.0])))
+        base = _initial_state(model, maps, sources)          # the state at t = 0
         if terms is not None:
             weights = weight_matrices(terms, np.diag(base[0])[nc:][terms.affected])
             src_of = {int(j): i for i, j in enumerate(src_state) if not src_noise[i]}
             aff_src = np.array([src_of.get(int(j), -1) for j in terms.affected])
         pending = [pool.submit(discretise, lo) for lo in range(0, steps, chunk)[:2]]
         # the recursion's initial state: at t = 0, or the slow state's start
-        start = start.result() if start is not None else None
-        initial = base if start is None else _initial_state(model, flight, sources, start)
+        start = start_job.result() if start_job is not None else None
+        initial = base if start is None else _initial_state(model, maps, sources, start)
         P0, src_cc, src_cs, src_ss, roots, block_state, J0 = initial
         src_cc, src_cs, src_ss, roots = (src_cc[single], src_cs[single], src_ss[single],
                                          roots[single])

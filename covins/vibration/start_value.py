@@ -228,6 +228,41 @@ def _pair_monomials(env, a: int, b: int, K: int) -> dict[float, list[tuple[np.nd
     return out
 
 
+def _response_monomials(model, terms):
+    """The phase monomials of the unit responses (:mod:`covins.vibration.random_phase`):
+    per monomial its response column, exponents, amplitude and the layout
+    index of the state it multiplies. A tone's column (axis a, tone l, state
+    j) has the one monomial e^{j alpha_al}, amplitude A_al / 2; gyro i's
+    product column at a frequency every product monomial of its pair there
+    (:func:`_pair_monomials`)."""
+    from covins.vibration.rectification import PAIRS
+
+    env, nc = model.vibration_random, model.n_core
+    K = np.asarray(env.frequency).size
+    P = 3 * K
+    cols, exps, amps, states = [], [], [], []
+    live = terms.live
+    for l in range(terms.linear_omega.size):
+        for c, (a, j) in enumerate(live):
+            cols.append(l * len(live) + c)
+            exps.append(_unit(P, a * K + l))
+            amps.append(env.amplitude[a, l] / 2)
+            states.append(nc + int(terms.affected[j]))
+    freqs = np.round(terms.pair_omega / (2 * np.pi), 9)
+    for i in terms.gyros:
+        monomials = _pair_monomials(env, *PAIRS[i], K)
+        for f, fr in enumerate(freqs):
+            column = terms.linear_omega.size * len(live) + f * len(terms.gyros) + \
+                terms.gyros.index(i)
+            for m, amp in monomials.get(round(float(fr), 9), []):
+                cols.append(column)
+                exps.append(m)
+                amps.append(amp)
+                states.append(nc + int(terms.affected[terms.g2[i]]))
+    return (np.array(cols, dtype=np.int64), np.array(exps, dtype=np.int8).reshape(-1, P),
+            np.array(amps, dtype=float), np.array(states, dtype=np.int64))
+
+
 def _keys(exps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Two integer keys of each monomial's pair +-m and whether m is its
     pair's second (the one with the larger keys): the exponents + 3 as octal
@@ -353,26 +388,9 @@ def start_value(model, flight, terms) -> StartValue | None:
     y, inverse = slaved_responses(model, terms, flight, t, np.array([1.0]))
     M = terms.n_columns
     y0 = y[inverse[0]][:, :M] + 1j * y[inverse[0]][:, M:]                   # (nc, M)
-    ze, zc, zx = [], [], []
-    live = terms.live
-    for l in range(terms.linear_omega.size):
-        for c, (a, j) in enumerate(live):
-            ze.append(_unit(P, a * K + l))
-            zc.append(nc + int(terms.affected[j]))
-            zx.append(env.amplitude[a, l] / 2 * y0[:, l * len(live) + c])
-    freqs = np.round(terms.pair_omega / (2 * np.pi), 9)
-    from covins.vibration.rectification import PAIRS
-    for i in terms.gyros:
-        monomials = _pair_monomials(env, *PAIRS[i], K)
-        for f_idx, fr in enumerate(freqs):
-            col = terms.linear_omega.size * len(live) + f_idx * len(terms.gyros) + \
-                terms.gyros.index(i)
-            for m, amp in monomials.get(round(float(fr), 9), []):
-                ze.append(m)
-                zc.append(nc + int(terms.affected[terms.g2[i]]))
-                zx.append(amp * y0[:, col])
-    if ze:
-        ze, zc, zx = np.array(ze), np.array(zc), np.array(zx)
+    zcol, ze, zamp, zc = _response_monomials(model, terms)
+    if zcol.size:
+        zx = zamp[:, None] * y0[:, zcol].T
         # Y0 Z0: (+-) e_p + theta, Y_p (or its conjugate) on Z's tilt rows
         for sign in (1, -1):
             Ys = Yp if sign > 0 else np.conj(Yp)
@@ -447,8 +465,6 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
     2 Re(c c^H) to the covariance and correlates only with terms of the same
     monomials.
     """
-    from covins.vibration.rectification import PAIRS
-
     env = model.vibration_random
     nc, n = model.n_core, model.layout.size
     K = np.asarray(env.frequency).size
@@ -490,31 +506,12 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
     C[zero] = 0.0
 
     # the unit responses' monomials: (response column, monomial, amplitude, state)
-    fold_col, fold_m, fold_amp, fold_state = [], [], [], []
-    live = terms.live
-    for l in range(terms.linear_omega.size):
-        for c, (a, j) in enumerate(live):
-            fold_col.append(l * len(live) + c)
-            fold_m.append(_unit(P, a * K + l))
-            fold_amp.append(env.amplitude[a, l] / 2)
-            fold_state.append(nc + int(terms.affected[j]))
-    freqs = np.round(terms.pair_omega / (2 * np.pi), 9)
-    for i in terms.gyros:
-        monomials = _pair_monomials(env, *PAIRS[i], K)
-        for f_idx, fr in enumerate(freqs):
-            column = (terms.linear_omega.size * len(live) + f_idx * len(terms.gyros)
-                      + terms.gyros.index(i))
-            for m, amp in monomials.get(round(float(fr), 9), []):
-                fold_col.append(column)
-                fold_m.append(m)
-                fold_amp.append(amp)
-                fold_state.append(nc + int(terms.affected[terms.g2[i]]))
+    fcol, fold_m, famp, fstate = _response_monomials(model, terms)
     J = np.zeros((nc, terms.n_columns), dtype=complex)
-    if fold_col:
+    if fcol.size:
         # J_c += sum_theta amp_theta c_theta / W_c (W_c = sum amp^2 over the
         # column's monomials); what J_c does not carry stays fluctuation
-        fcol, famp, fstate = np.array(fold_col), np.array(fold_amp), np.array(fold_state)
-        rows, flips = table.rows(np.array(fold_m), fstate)
+        rows, flips = table.rows(fold_m, fstate)
         ok = (rows >= 0) & (famp != 0)
         fcol, famp, fstate, rows, flips = fcol[ok], famp[ok], fstate[ok], rows[ok], flips[ok]
         c = C[rows]
