@@ -101,7 +101,7 @@ def with_output_oscillations(model, flight, times, **kw) -> np.ndarray:
         t = np.array([t_out])
         drive = model.drive(flight.sample(t))
         A = core_dynamics(drive, model.earth, model.baro)
-        f, harmonic, w0, Y, V = sv._tone_parts(model, drive, A, env)
+        f, nu, Y, V = sv._tone_parts(model, drive, A, env)
         a1, a2 = A[0][:, 3:6], (A[0] @ A[0])[:, 3:6]
         y, inverse = random_phase.slaved_responses(model, terms, flight, t - 1.0, np.array([1.0]))
         transient = J - (y[inverse[1]][:, :M] + 1j * y[inverse[1]][:, M:])
@@ -132,15 +132,15 @@ def with_output_oscillations(model, flight, times, **kw) -> np.ndarray:
                 for p in range(P):
                     missing.append((sv._unit(P, p), nc + c, V[p][:, c]))
         xe, xh, xc, X = sv._tilt_monomials(model, drive, A, env)              # W
-        phasor = np.exp(1j * w0 * xh * t_out)
+        phasor = np.exp(1j * xh * t_out)
         for sign in (1, -1):
             Xs = X * phasor[:, None] if sign > 0 else np.conj(X * phasor[:, None])
             for p in range(P):
                 for r in range(xe.shape[0]):
-                    h = harmonic[p] + sign * xh[r]
-                    if h == 0:
+                    mu = nu[p] + sign * xh[r]
+                    if abs(mu) < 1e-9 * nu.max():
                         continue
-                    jm = 1j * w0 * h
+                    jm = 1j * mu
                     cr = np.cross(f[p], Xs[r])
                     w = a1 @ (cr / jm**2) + a2 @ (cr / jm**3)
                     w[3:6] += cr / jm

@@ -141,3 +141,86 @@ def test_carried_state_and_output_oscillations_make_the_exact_phase_average(case
     assert gap() < (1e-9 if case == "rest" else 3e-7)
     monkeypatch.setattr(start_value_module, "start_value", lambda *a: None)
     assert gap() > 1e-6
+
+
+def test_tone_terms_use_each_tones_own_frequency():
+    """Tones that are not harmonics of the first (random phases allow them):
+    a tone's Y0 coefficient depends on that tone alone, so in a 51 + 75 Hz
+    environment the 75 Hz tone's equals its own in a 75 Hz-only one (to
+    1e-12; rounding the frequency to a harmonic of 51 Hz made it 1.47 times
+    larger)."""
+    from covins.models.core import core_dynamics
+    from covins.vibration.start_value import _tone_parts
+
+    base, flight = _case("rest")
+    env = dataclasses.replace(one_tone_environment(), phase=None)
+    two = dataclasses.replace(env, frequency=np.array([51.0, 75.0]),
+                              amplitude=np.column_stack([env.amplitude[:, 0], env.amplitude[:, 0]]))
+    alone = dataclasses.replace(env, frequency=np.array([75.0]))
+    drive = base.drive(flight.sample(np.array([0.3])))
+    A = core_dynamics(drive, base.earth, base.baro)
+    _, nu2, y2, _ = _tone_parts(base, drive, A, two)
+    _, nu1, y1, _ = _tone_parts(base, drive, A, alone)
+    for a in range(3):
+        assert nu2[2 * a + 1] == pytest.approx(nu1[a], rel=1e-15)
+        np.testing.assert_allclose(y2[2 * a + 1], y1[a], rtol=1e-12, atol=1e-12 * np.abs(y1).max())
+
+
+@pytest.mark.parametrize("tones", [3, 14])
+def test_monomial_grouping_is_exact_for_many_tones(tones):
+    """The (monomial, column) entries are grouped by integer keys; for 14
+    tones (42 phases, beyond one 53-bit key) every pair +-m on a column must
+    be one group holding the sum of its entries, the partner's conjugated,
+    as grouping the rows themselves (np.unique on a canonical form) gives;
+    and the lookup table finds every entry under either sign."""
+    from covins.vibration.start_value import _summed, _Table
+
+    rng = np.random.default_rng(tones)
+    P = 3 * tones
+    base = np.zeros((60, P), dtype=np.int8)
+    for row in base:
+        row[rng.choice(P, 3, replace=False)] = rng.integers(-2, 3, 3)
+    base[0] = 0
+    base[1, 0], base[1, P - 1] = 1, 1                  # e_0 + e_last and e_last alone
+    base[2, P - 1] = 1
+    exps = np.concatenate([base, -base[:30], base[10:40]])
+    cols = rng.integers(0, 3, exps.shape[0])
+    cols[60:90] = cols[:30]
+    cols[90:] = cols[10:40]
+    coef = rng.normal(size=(exps.shape[0], 2)) + 1j * rng.normal(size=(exps.shape[0], 2))
+    got_e, got_c, got_x = _summed(exps, cols, coef)
+    want: dict = {}
+    for m, c, x in zip(exps.tolist(), cols.tolist(), coef):
+        key = (min(tuple(m), tuple(-v for v in m)), c)
+        x = x if tuple(m) == key[0] else np.conj(x)
+        want[key] = want.get(key, 0) + x
+    assert len(want) == got_e.shape[0]
+    for m, c, x in zip(got_e.tolist(), got_c.tolist(), got_x):
+        key = (min(tuple(m), tuple(-v for v in m)), c)
+        np.testing.assert_allclose(x if tuple(m) == key[0] else np.conj(x), want[key],
+                                   rtol=1e-14)
+    table = _Table(got_e, got_c)
+    rows, flips = table.rows(np.concatenate([got_e, -got_e]), np.concatenate([got_c, got_c]))
+    n = got_e.shape[0]
+    assert np.all(rows == np.tile(np.arange(n), 2))
+    nonzero = np.any(got_e != 0, axis=1)
+    assert np.all(flips[n:][nonzero] != flips[:n][nonzero])
+
+
+def test_response_folds_use_the_responses_own_weights():
+    """The start value folds into a unit response with the weight its
+    quadratic form uses: for every product column the sum of its monomials'
+    squared amplitudes is the response's phase-moment weight W_ik of
+    covins.vibration.random_phase (independent axes, the C-130A's nine tones),
+    whether or not the start value has an entry on each monomial."""
+    from covins.vibration.start_value import _response_monomials
+
+    model = _live_blocks(load_study("c130a-vibration").model)
+    terms = random_phase_terms(model)
+    cols, _, amps, _ = _response_monomials(model, terms)
+    W = np.bincount(cols, weights=amps**2, minlength=terms.n_columns)
+    first = terms.linear_omega.size * len(terms.live)
+    for f in range(terms.pair_omega.size):
+        for n, g in enumerate(terms.gyros):
+            assert W[first + f * len(terms.gyros) + n] == pytest.approx(
+                terms.pair_weight[g, f], rel=1e-12)

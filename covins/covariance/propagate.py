@@ -114,10 +114,11 @@ def internal_grid(flight, times: np.ndarray, max_step: float, max_angle: float) 
 
 def _initial_state(model: ErrorModel, maps, sources, start=None):
     """P0 (n x n), each single-state source's initial (P_cc, p_cs, p_ss) and
-    a square root R (nc + 1, K + nc) of its joint covariance [[P_cc, p_cs],
+    a square root R (nc + 1, K) of its joint covariance [[P_cc, p_cs],
     [p_cs', p_ss]] = R R' (:func:`covins.covariance._recursion.source_factors`),
-    each block source's (P_cc (nc, nc), P_cs (nc, m), p_ss (m,)), and the
-    random-phase unit responses' start (None without).
+    each block source's (P_cc (nc, nc), P_cs (nc, m), p_ss (m,)), the
+    random-phase unit responses' start (None without), and which sources
+    have no such root (a start-value fluctuation: they take the full recursion).
 
     A source j starts with sigma_j^2 sum_k w_k t_k t_k' (t_k = T_k e_j) over the
     alignment maps ``maps`` = (T, w) (:func:`covins.models.alignment.alignment_maps`
@@ -126,7 +127,9 @@ def _initial_state(model: ErrorModel, maps, sources, start=None):
     vibration in the core coupling, ``start`` (:class:`covins.vibration.start_value.StartValue`)
     adds the slow state's start value: its mean and its regression on the
     random states to the maps, its fluctuation sigma_j^2 C_j to P_cc
-    (:func:`covins.vibration.start_value.start_entries`).
+    (:func:`covins.vibration.start_value.start_entries`); a root of C_j from
+    its eigenvectors would smear the rounding of its largest entries into the
+    small ones, so those sources are not factored.
     """
     T, weights = maps                               # P0 and the sources share them
     nc, n = model.n_core, model.layout.size
@@ -148,7 +151,8 @@ def _initial_state(model: ErrorModel, maps, sources, start=None):
     p_cc = np.zeros((S, nc, nc))
     p_cs = np.zeros((S, nc))
     p_ss = np.zeros(S)
-    roots = np.zeros((S, nc + 1, weights.size + nc))
+    roots = np.zeros((S, nc + 1, weights.size))
+    unfactored = np.zeros(S, dtype=bool)
     blocks = []
     for i, src in enumerate(sources):
         if src.kind == "block":
@@ -164,15 +168,13 @@ def _initial_state(model: ErrorModel, maps, sources, start=None):
         t = T[:, :nc, src.index]                                   # (K, nc)
         c = sigma2 * fluct[src.index]
         p_cc[i] = sigma2 * np.einsum("k,ki,kj->ij", weights, t, t) + c
-        roots[i, :nc, :weights.size] = np.sqrt(sigma2 * weights) * t.T
-        if np.any(c != 0):                      # the fluctuation's own root
-            lam, vec = np.linalg.eigh(0.5 * (c + c.T))
-            roots[i, :nc, weights.size:] = vec * np.sqrt(np.clip(lam, 0.0, None))
+        roots[i, :nc] = np.sqrt(sigma2 * weights) * t.T
+        unfactored[i] = np.any(c != 0)
         if src.index >= nc:
             p_cs[i] = sigma2 * weights @ t
             p_ss[i] = sigma2
-            roots[i, nc, :weights.size] = np.sqrt(sigma2 * weights)
-    return P0, p_cc, p_cs, p_ss, roots, blocks, responses
+            roots[i, nc] = np.sqrt(sigma2 * weights)
+    return P0, p_cc, p_cs, p_ss, roots, blocks, responses, unfactored
 
 
 def _live_blocks(model: ErrorModel) -> ErrorModel:
@@ -355,16 +357,16 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         # the recursion's initial state: at t = 0, or the slow state's start
         start = start_job.result() if start_job is not None else None
         initial = base if start is None else _initial_state(model, maps, sources, start)
-        P0, src_cc, src_cs, src_ss, roots, block_state, J0 = initial
+        P0, src_cc, src_cs, src_ss, roots, block_state, J0, unfactored = initial
         src_cc, src_cs, src_ss, roots = (src_cc[single], src_cs[single], src_ss[single],
                                          roots[single])
         p_cc, p_cs, p_ss = P0[:nc, :nc].copy(), P0[:nc, nc:].copy(), np.diag(P0)[nc:].copy()
         src = (src_cc, src_cs, src_ss, src_state, noise_src, noise_j, noise_k, own_core,
-               *source_factors(roots, src_noise))
+               *source_factors(roots, src_noise | unfactored[single]))
         if terms is not None:
             J = np.zeros((nc, 2 * terms.n_columns)) if J0 is None else J0.copy()
         if record[0] == 0:          # output at t = 0: the initial state
-            P00, at0_cc, _, at0_ss, _, at0_blocks, _ = base
+            P00, at0_cc, _, at0_ss, _, at0_blocks, _, _ = base
             at0_cc, at0_ss = at0_cc[single], at0_ss[single]
             out_cc[0], out_ss[0] = P00[:nc, :nc], np.diag(P00)[nc:]
             b_core[0, single] = np.diagonal(at0_cc, axis1=1, axis2=2)

@@ -34,6 +34,12 @@ carried),
 For the budget, source j keeps its mean and the part of its fluctuation not
 explained by its random states z_q (regression), and z_q's source gets
 x_c(0) = beta_q z_q, beta_q = E[delta z_q] / Var(z_q).
+
+With diffusing phases the same entries are used: the regression on the
+Gauss-Markov z_q is exact (the monomials of a group share its decay), while
+the folded terms meet the responses' later oscillation without the
+decorrelation of the phase wander, as the responses' own start -Phi y(0)
+does (:mod:`covins.vibration.random_phase`).
 """
 
 from __future__ import annotations
@@ -110,7 +116,7 @@ def _unit(P: int, p: int, sign: int = 1) -> np.ndarray:
 
 def _tone_parts(model, drive, A, env):
     """Per phase p = (axis a, tone l): f_p = C_s^n e_a A_al / 2 (3,), its
-    harmonic, and the coefficients of e^{j alpha_p} in Y and V
+    angular frequency, and the coefficients of e^{j alpha_p} in Y and V
     (:func:`covins.vibration.oscillatory.oscillating_parts` without the 2 Re):
 
         Y_p = N(f_p / (j nu)^(1..3)),  V_p = -N_(1, 2, 3)(f_p / (j nu)^(2..4), B),
@@ -118,25 +124,24 @@ def _tone_parts(model, drive, A, env):
     N the Neumann sum x0 + A x1 + A^2 x2 of [x .] (times B's tilt rows for V)."""
     from covins.vibration.oscillatory import _skew
 
-    K = np.asarray(env.frequency).size
-    w0 = 2 * np.pi * env.frequency[0]
-    harmonic = np.rint(np.asarray(env.frequency) / env.frequency[0]).astype(int)
+    nu = 2 * np.pi * np.asarray(env.frequency, dtype=float)
+    K = nu.size
     nc, P = A.shape[-1], 3 * K
     c_sn, a1, a2 = drive.c_sn[0], A[0][:, _VEL], (A[0] @ A[0])[:, _VEL]
     B = model.evaluate(drive).coupling[0]
     cols = np.nonzero(np.any(B[_ATT] != 0, axis=0))[0]
     Bt = B[_ATT][:, cols]
     f = np.zeros((P, 3), dtype=complex)
-    h = np.zeros(P, dtype=np.int64)
+    h = np.zeros(P)
     Y = np.zeros((P, nc, nc), dtype=complex)
     V = np.zeros((P, nc, B.shape[1]), dtype=complex)
     t = float(drive.time[0])
     for a in range(3):
         for l in range(K):
             p = a * K + l
-            jn = 1j * w0 * harmonic[l]
+            jn = 1j * nu[l]
             f[p] = c_sn[:, a] * env.amplitude[a, l] / 2 * np.exp(jn * t)
-            h[p] = harmonic[l]
+            h[p] = nu[l]
             x = [_skew(f[p] / jn**q) for q in range(1, 5)]
             Y[p][:, _ATT] = a1 @ x[1] + a2 @ x[2]
             Y[p][_VEL, _ATT] += x[0]
@@ -144,35 +149,35 @@ def _tone_parts(model, drive, A, env):
                 v = 2 * (a1 @ (x[2] @ Bt)) + 3 * (a2 @ (x[3] @ Bt))
                 v[_VEL] += x[1] @ Bt
                 V[p][:, cols] = -v
-    return f, h, w0, Y, V
+    return f, h, Y, V
 
 
 def _tilt_monomials(model, drive, A, env):
     """The tilt oscillation X_l = L^{-1} B_l of the vibrated blocks, monomial by
     monomial (:func:`covins.vibration.oscillatory._tilt_terms`: two Neumann
-    terms): (exponents (R, P), harmonic (R,), layout column (R,), X (R, 3)),
-    X e^{j m.alpha} the oscillation of that column at the harmonic."""
+    terms): (exponents (R, P), angular frequency (R,), layout column (R,),
+    X (R, 3)), X e^{j m.alpha} the oscillation of that column there."""
     from covins.models.blocks import unit_force_columns
     from covins.vibration.oscillatory import _vibrated_blocks
     from covins.vibration.rectification import PAIRS
 
-    K = np.asarray(env.frequency).size
+    nu = 2 * np.pi * np.asarray(env.frequency, dtype=float)
+    K = nu.size
     P = 3 * K
-    w0 = 2 * np.pi * env.frequency[0]
-    harmonic = np.rint(np.asarray(env.frequency) / env.frequency[0]).astype(int)
+    tol = 1e-9 * nu.max()
     layout = model.layout
     c_sn, fbar, At = drive.c_sn[0], drive.f_s[0], A[0][_ATT]
     amp = env.amplitude
     exps, harm, cols, X = [], [], [], []
 
-    def add(m, k, col, u, row0, a):
-        """a u on rows row0.. at harmonic k: its tilt oscillation."""
-        jn = 1j * w0 * k
+    def add(m, w, col, u, row0, a):
+        """a u on rows row0.. at angular frequency w: its tilt oscillation."""
+        jn = 1j * w
         x = (At[:, row0:row0 + 3] @ u) / jn
         if row0 == 6:
             x = x + u
         exps.append(m)
-        harm.append(k)
+        harm.append(w)
         cols.append(col)
         X.append(a * x / jn)
 
@@ -184,16 +189,16 @@ def _tilt_monomials(model, drive, A, env):
                 u = -c_sn[:, i]
                 for l in range(K):
                     # fbar_a v~_b + v~_a fbar_b
-                    add(_unit(P, b * K + l), harmonic[l], first + i, u, 6, fbar[a] * amp[b, l] / 2)
-                    add(_unit(P, a * K + l), harmonic[l], first + i, u, 6, fbar[b] * amp[a, l] / 2)
+                    add(_unit(P, b * K + l), nu[l], first + i, u, 6, fbar[a] * amp[b, l] / 2)
+                    add(_unit(P, a * K + l), nu[l], first + i, u, 6, fbar[b] * amp[a, l] / 2)
                     for m in range(K):
                         pr = amp[a, l] * amp[b, m] / 4
-                        add(_unit(P, a * K + l) + _unit(P, b * K + m), harmonic[l] + harmonic[m],
+                        add(_unit(P, a * K + l) + _unit(P, b * K + m), nu[l] + nu[m],
                             first + i, u, 6, pr)
-                        d = harmonic[l] - harmonic[m]
-                        if d > 0:
+                        d = nu[l] - nu[m]
+                        if d > tol:
                             add(_unit(P, a * K + l) - _unit(P, b * K + m), d, first + i, u, 6, pr)
-                        elif d < 0:
+                        elif d < -tol:
                             add(_unit(P, b * K + m) - _unit(P, a * K + l), -d, first + i, u, 6, pr)
         else:
             unit = unit_force_columns(block.type)                      # (3 axes, 3, nb)
@@ -204,9 +209,9 @@ def _tilt_monomials(model, drive, A, env):
                     if not np.any(u):
                         continue
                     for l in range(K):
-                        add(_unit(P, ax * K + l), harmonic[l], first + j, u, row0, amp[ax, l] / 2)
+                        add(_unit(P, ax * K + l), nu[l], first + j, u, row0, amp[ax, l] / 2)
     if not exps:
-        return (np.zeros((0, P), dtype=np.int8), np.zeros(0, dtype=np.int64),
+        return (np.zeros((0, P), dtype=np.int8), np.zeros(0),
                 np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=complex))
     return np.array(exps), np.array(harm), np.array(cols), np.array(X)
 
@@ -263,43 +268,57 @@ def _response_monomials(model, terms):
             np.array(amps, dtype=float), np.array(states, dtype=np.int64))
 
 
-def _keys(exps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Two integer keys of each monomial's pair +-m and whether m is its
-    pair's second (the one with the larger keys): the exponents + 3 as octal
-    digits, half in each key (exact in a float product, below 2^53), so that
-    -m has the keys S - k (S those of the digits 6)."""
+#: Octal digits per integer key: 8^17 = 2^51, exact in a float product.
+_DIGITS = 17
+
+
+def _keys(exps: np.ndarray, cols) -> tuple[np.ndarray, np.ndarray]:
+    """Integer keys (N, k) of each (monomial pair +-m, column) and whether m
+    is its pair's second (the one with the larger keys): the exponents + 3 as
+    octal digits, ``_DIGITS`` to a key (so -m has the keys S - k, S those of
+    the digits 6), the column as the last key."""
     digits = np.atleast_2d(exps).astype(float) + 3.0
-    half = (digits.shape[1] + 1) // 2
-    scale = 8.0 ** np.arange(half)
-    s1, s2 = scale[:half], scale[:digits.shape[1] - half]
-    k1, k2 = digits[:, :half] @ s1, digits[:, half:] @ s2
-    n1, n2 = 6.0 * s1.sum() - k1, 6.0 * s2.sum() - k2
-    flip = (n1 < k1) | ((n1 == k1) & (n2 < k2))
-    return (np.where(flip, n1, k1).astype(np.int64), np.where(flip, n2, k2).astype(np.int64),
-            flip)
+    P = digits.shape[1]
+    chunks = [slice(i, min(i + _DIGITS, P)) for i in range(0, P, _DIGITS)] or [slice(0, 0)]
+    keys = np.stack([digits[:, c] @ 8.0 ** np.arange(c.stop - c.start) for c in chunks], axis=1)
+    full = np.array([6.0 * np.sum(8.0 ** np.arange(c.stop - c.start)) for c in chunks])
+    turned = full - keys
+    differ = turned != keys
+    first = np.argmax(differ, axis=1)
+    rows = np.arange(keys.shape[0])
+    flip = differ[rows, first] & (turned[rows, first] < keys[rows, first])
+    keys = np.where(flip[:, None], turned, keys).astype(np.int64)
+    return np.column_stack([keys, np.broadcast_to(np.asarray(cols, np.int64), flip.shape)]), flip
+
+
+def _mix(keys: np.ndarray) -> np.ndarray:
+    """One integer per key row (wrapping int64 arithmetic): equal rows give
+    equal mixes; unequal ones almost never do, and every use checks."""
+    out = np.zeros(keys.shape[0], dtype=np.int64)
+    with np.errstate(over="ignore"):
+        for k in keys.T:
+            out = out * np.int64(0x9E3779B1) + k
+    return out
 
 
 def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
     """The distinct pairs (+-m, column), each as the first of its pair with
     the summed coefficients of both (a term at -m is conj(c) at m): grouped by
     integer keys (three bits per exponent, |m_i| <= 3) rather than a sort of
-    the rows themselves. Returns exponents, columns, coefficients and the
-    keys (k1, k2 * 1024 + column) of the groups."""
+    the rows themselves. Returns exponents, columns and coefficients."""
     if exps.size and np.abs(exps).max() > 3:
         raise ValueError("start-value monomials beyond the third power of a tone")
-    k1, k2, flip = _keys(exps)
-    k2 = k2 * 1024 + np.asarray(cols, np.int64)
+    keys, flip = _keys(exps, cols)
     coef = coef.copy()
     coef[flip] = np.conj(coef[flip])
-    # one sort on a mix of the two keys (wrapping int64 arithmetic), then a
-    # check that equal mixes are equal keys (else the exact two-key sort)
-    with np.errstate(over="ignore"):
-        mix = k1 * np.int64(0x9E3779B1) + k2
+    # one sort on the mix of the keys, then a check that equal mixes are
+    # equal keys (else the exact sort on all of them)
+    mix = _mix(keys)
     order = np.argsort(mix, kind="stable")
     same = np.diff(mix[order]) == 0
-    if np.any(same & ((np.diff(k1[order]) != 0) | (np.diff(k2[order]) != 0))):
-        order = np.lexsort((k2, k1))
-        same = (np.diff(k1[order]) == 0) & (np.diff(k2[order]) == 0)
+    if np.any(same & np.any(np.diff(keys[order], axis=0) != 0, axis=1)):
+        order = np.lexsort(keys.T[::-1])
+        same = np.all(np.diff(keys[order], axis=0) == 0, axis=1)
     new = np.concatenate([[True], ~same])
     starts = np.flatnonzero(new)
     first = order[starts]
@@ -307,32 +326,21 @@ def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
     summed = gathered[starts]       # most groups are single: add the others to them
     np.add.at(summed, (np.cumsum(new) - 1)[~new], gathered[~new])
     sign = np.where(flip[first], -1, 1).astype(np.int8)[:, None]
-    return exps[first] * sign, cols[first], summed, (k1[first], k2[first])
+    return exps[first] * sign, cols[first], summed
 
 
 class _Table:
     """Row lookup of (monomial, column) entries, each pair +-m under its first
-    (by :func:`_keys`): one sorted integer mix of the two keys, checked on the
-    keys themselves."""
+    (by :func:`_keys`): the sorted mixes of their keys, checked on the keys."""
 
     def __init__(self, exps: np.ndarray, cols: np.ndarray):
-        self.k1, self.k2 = self._keys(exps, cols)[:2]
-        self.mix = self._mix(self.k1, self.k2)
-        self.order = np.argsort(self.mix, kind="stable")
-        self.sorted = self.mix[self.order]
+        self.keys = _keys(exps, cols)[0]
+        mix = _mix(self.keys)
+        self.order = np.argsort(mix, kind="stable")
+        self.sorted = mix[self.order]
         self.exact = None                  # two mixes alike: look the keys up instead
         if np.any(np.diff(self.sorted) == 0):
-            self.exact = {k: r for r, k in enumerate(zip(self.k1.tolist(), self.k2.tolist()))}
-
-    @staticmethod
-    def _keys(exps, cols):
-        k1, k2, flip = _keys(exps)
-        return k1, k2 * 1024 + np.asarray(cols, np.int64), flip
-
-    @staticmethod
-    def _mix(k1, k2):
-        with np.errstate(over="ignore"):
-            return k1 * np.int64(0x9E3779B1) + k2
+            self.exact = {tuple(k): r for r, k in enumerate(self.keys.tolist())}
 
     def rows(self, exps, cols) -> tuple[np.ndarray, np.ndarray]:
         """Entry rows (-1: none) of monomials exps (L, P) on columns cols, and
@@ -340,13 +348,13 @@ class _Table:
         exps = np.atleast_2d(np.asarray(exps, dtype=np.int8))
         if not exps.size or not self.sorted.size:
             return np.full(exps.shape[0], -1, dtype=np.int64), np.zeros(exps.shape[0], bool)
-        k1, k2, flip = self._keys(exps, np.broadcast_to(cols, exps.shape[:1]))
+        keys, flip = _keys(exps, np.broadcast_to(cols, exps.shape[:1]))
         if self.exact is not None:
-            return np.array([self.exact.get(k, -1) for k in zip(k1.tolist(), k2.tolist())],
+            return np.array([self.exact.get(tuple(k), -1) for k in keys.tolist()],
                             dtype=np.int64), flip
-        at = np.minimum(np.searchsorted(self.sorted, self._mix(k1, k2)), self.sorted.size - 1)
+        at = np.minimum(np.searchsorted(self.sorted, _mix(keys)), self.sorted.size - 1)
         row = self.order[at]
-        hit = (self.k1[row] == k1) & (self.k2[row] == k2)
+        hit = np.all(self.keys[row] == keys, axis=1)
         return np.where(hit, row, -1), flip
 
 
@@ -380,7 +388,7 @@ def start_value(model, flight, terms) -> StartValue | None:
     t = np.array([0.0])
     drive = model.drive(flight.sample(t, phase=0))
     A = core_dynamics(drive, model.earth, model.baro)
-    f, harm_p, w0, Yp, Vp = _tone_parts(model, drive, A, env)
+    f, nu_p, Yp, Vp = _tone_parts(model, drive, A, env)
     a1, a2 = A[0][:, _VEL], (A[0] @ A[0])[:, _VEL]
     parts_e, parts_c, parts_x = [], [], []               # exponents, columns, coefficients
 
@@ -419,11 +427,11 @@ def start_value(model, flight, terms) -> StartValue | None:
     # -W0: f_p x X^(+-) / (j mu)^q, Neumann sum in A
     xe, xh, xc, X = _tilt_monomials(model, drive, A, env)
     if xe.shape[0]:
-        phasor = np.exp(1j * w0 * xh * t[0])
+        phasor = np.exp(1j * xh * t[0])
         for sign in (1, -1):
             Xs = X * phasor[:, None] if sign > 0 else np.conj(X * phasor[:, None])
-            mu = w0 * (harm_p[:, None] + sign * xh[None, :])                  # (P, R)
-            ok = harm_p[:, None] + sign * xh[None, :] != 0
+            mu = nu_p[:, None] + sign * xh[None, :]                          # (P, R)
+            ok = np.abs(mu) > 1e-9 * nu_p.max()         # mu = 0: the sculling drift
             inv = np.where(ok, 1.0 / (1j * np.where(ok, mu, 1.0)), 0.0)
             cross = np.cross(f[:, None, :], Xs[None, :, :])                   # (P, R, 3)
             S = [cross * (inv ** q)[..., None] for q in (1, 2, 3)]
@@ -436,7 +444,7 @@ def start_value(model, flight, terms) -> StartValue | None:
         exps, coef = np.concatenate(parts_e), np.concatenate(parts_x)
         cols = np.concatenate(parts_c)
         keep = np.any(coef != 0, axis=1)
-        exps, cols, coef, _ = _summed(exps[keep], cols[keep], coef[keep])
+        exps, cols, coef = _summed(exps[keep], cols[keep], coef[keep])
         coef[~np.any(exps != 0, axis=1)] = coef[~np.any(exps != 0, axis=1)].real   # 2 Re c
     else:
         exps, cols, coef = (np.zeros((0, P), dtype=np.int8), np.zeros(0, dtype=np.int64),
@@ -511,13 +519,13 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
     if fcol.size:
         # J_c += sum_theta amp_theta c_theta / W_c (W_c = sum amp^2 over the
         # column's monomials); what J_c does not carry stays fluctuation
+        W = np.zeros(terms.n_columns)          # over all of a column's monomials
+        np.add.at(W, fcol, famp**2)
         rows, flips = table.rows(fold_m, fstate)
         ok = (rows >= 0) & (famp != 0)
         fcol, famp, fstate, rows, flips = fcol[ok], famp[ok], fstate[ok], rows[ok], flips[ok]
         c = C[rows]
         c = np.where(flips[:, None], np.conj(c), c)
-        W = np.zeros(terms.n_columns)
-        np.add.at(W, fcol, famp**2)
         hsum = np.zeros((terms.n_columns, nc), dtype=complex)
         np.add.at(hsum, fcol, famp[:, None] * c)
         used = np.unique(fcol)
@@ -532,18 +540,22 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
 
     regression = {}
     sigma2 = np.array([s.sigma0 ** 2 for s in model.layout.states])
+    randoms = list(start.random_states)
+    if randoms and np.any(tbar[:, randoms] != 0):
+        # -Y0 T z_q would need z_q's polynomial too (as V0 has): the maps never
+        # reach them (the vibration acts in flight only), so it is not built
+        raise ValueError("an alignment map reaches a random vibration state")
     for q, (j, poly) in start.random_states.items():
-        var_p = sum(abs(c) ** 2 for c in poly.values())
-        if var_p <= 0 or sigma2[j] <= 0:
+        if sigma2[q] <= 0 or sigma2[j] <= 0:
             continue
         # E[delta z_q] / sigma_j^2 = 2 Re sum c_m p_-m, each pair once (at its first)
         pcs = np.array(list(poly.values()), dtype=complex)
         rows, flips = table.rows(-np.array(list(poly.keys()), dtype=np.int8), j)
         ok = (rows >= 0) & ~flips
         cross = 2 * (pcs[ok] @ C[rows[ok]]).real
-        beta = cross / var_p                        # Var z_q = sigma_j^2 var_p
+        beta = cross * sigma2[j] / sigma2[q]        # E[delta z_q] / Var z_q
         regression[q] = (j, beta)
-        fluct[j] -= np.outer(beta, beta) * var_p
+        fluct[j] -= np.outer(beta, beta) * sigma2[q] / sigma2[j]
     # the rest: each pair +-m uncorrelated with all but itself
     for col in np.unique(cols):
         c = C[cols == col]
