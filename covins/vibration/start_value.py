@@ -279,9 +279,11 @@ def _keys(exps: np.ndarray, cols) -> tuple[np.ndarray, np.ndarray]:
     the digits 6), the column as the last key."""
     digits = np.atleast_2d(exps).astype(float) + 3.0
     P = digits.shape[1]
-    chunks = [slice(i, min(i + _DIGITS, P)) for i in range(0, P, _DIGITS)] or [slice(0, 0)]
-    keys = np.stack([digits[:, c] @ 8.0 ** np.arange(c.stop - c.start) for c in chunks], axis=1)
-    full = np.array([6.0 * np.sum(8.0 ** np.arange(c.stop - c.start)) for c in chunks])
+    scale = np.zeros((P, max(1, -(-P // _DIGITS))))      # the chunks' place values
+    for i in range(0, P, _DIGITS):
+        scale[i:i + _DIGITS, i // _DIGITS] = 8.0 ** np.arange(min(_DIGITS, P - i))
+    keys = digits @ scale
+    full = 6.0 * scale.sum(axis=0)
     turned = full - keys
     differ = turned != keys
     first = np.argmax(differ, axis=1)
@@ -320,11 +322,13 @@ def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
         order = np.lexsort(keys.T[::-1])
         same = np.all(np.diff(keys[order], axis=0) == 0, axis=1)
     new = np.concatenate([[True], ~same])
-    starts = np.flatnonzero(new)
-    first = order[starts]
-    gathered = coef[order]
-    summed = gathered[starts]       # most groups are single: add the others to them
-    np.add.at(summed, (np.cumsum(new) - 1)[~new], gathered[~new])
+    first = order[new]
+    group = np.empty(order.size, dtype=np.int64)            # each row's group
+    group[order] = np.cumsum(new) - 1
+    summed = np.empty((first.size,) + coef.shape[1:], dtype=complex)
+    for i in range(coef.shape[1]):                          # sums per group
+        summed[:, i] = (np.bincount(group, coef[:, i].real, first.size)
+                        + 1j * np.bincount(group, coef[:, i].imag, first.size))
     sign = np.where(flip[first], -1, 1).astype(np.int8)[:, None]
     return exps[first] * sign, cols[first], summed
 
