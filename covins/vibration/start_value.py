@@ -544,8 +544,7 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
 
     regression = {}
     sigma2 = np.array([s.sigma0 ** 2 for s in model.layout.states])
-    randoms = list(start.random_states)
-    if randoms and np.any(tbar[:, randoms] != 0):
+    if np.any(np.isin(list(start.random_states), reach)):
         # -Y0 T z_q would need z_q's polynomial too (as V0 has): the maps never
         # reach them (the vibration acts in flight only), so it is not built
         raise ValueError("an alignment map reaches a random vibration state")
