@@ -10,7 +10,9 @@ and the seed's cost, 1.5 CPU s per mission second per run for its
 sinusoidal series on a CDC Cyber 74 (20 runs). For
 fixed phases it also times the model without the vibration in the core's
 f^n x tilt coupling (``vibration_core=False``: the sensor columns'
-oscillation only), to show what the sculling terms cost.
+oscillation only), to show what the sculling terms cost; for random
+phases the study without the oscillations at the output times
+(``OUTPUT_TERMS_TOL = None``), to show what they cost.
 
     python benchmarks/bench_vibration.py [--repeats 3] [--phases fixed]
 """
@@ -22,7 +24,17 @@ import dataclasses
 
 from _timing import median_time, paired_times
 
+import covins.covariance.propagate as propagate_module
 from covins.study import load_study, run_study
+
+
+def _without_output_terms(study):
+    tol = propagate_module.OUTPUT_TERMS_TOL
+    propagate_module.OUTPUT_TERMS_TOL = None
+    try:
+        return run_study(study)
+    finally:
+        propagate_module.OUTPUT_TERMS_TOL = tol
 
 
 def main() -> None:
@@ -48,6 +60,11 @@ def main() -> None:
                 t_bare = median_time(lambda: run_study(bare), args.repeats)  # noqa: B023
                 print(f"{name:16s} {'fixed, no f^n x tilt':9s} {t_bare:7.3f} s   "
                       f"(with it: {t / t_bare:.2f} x)")
+            else:
+                t_out = median_time(lambda: _without_output_terms(study),  # noqa: B023
+                                    args.repeats)
+                print(f"{name:16s} {phases + ', no output-time terms':9s} {t_out:7.3f} s   "
+                      f"(with them: {t / t_out:.2f} x)")
 
 
 if __name__ == "__main__":

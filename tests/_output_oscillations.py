@@ -49,9 +49,11 @@ def _collect(entries, nc: int, n: int) -> dict:
     return out
 
 
-def with_output_oscillations(model, flight, times, **kw) -> np.ndarray:
+def with_output_oscillations(model, flight, times, terms_only: bool = False, **kw) -> np.ndarray:
     """Core covariances (len(times), n_c, n_c) of a uniform-phase model at the
-    whole-second ``times``: the propagator's plus the output-time oscillations."""
+    whole-second ``times``: the propagator's carried state (its own output-time
+    terms left out) plus the output-time oscillations formed here (only
+    those with ``terms_only``)."""
     model = propagate_module._live_blocks(model)
     nc, n = model.n_core, model.layout.size
     env = model.vibration_random
@@ -71,11 +73,14 @@ def with_output_oscillations(model, flight, times, **kw) -> np.ndarray:
         return out
 
     every = np.arange(1.0, float(np.max(times)) + 0.5)
+    tol = propagate_module.OUTPUT_TERMS_TOL
     propagate_module.advance, random_phase.advance_responses = spy, spy_responses
+    propagate_module.OUTPUT_TERMS_TOL = None
     try:
         result = propagate_module.propagate(model, flight, every, chunk=1, max_step=1.0, **kw)
     finally:
         propagate_module.advance, random_phase.advance_responses = advance, advance_responses
+        propagate_module.OUTPUT_TERMS_TOL = tol
     grid = propagate_module.internal_grid(flight, every, 1.0, kw.get("max_angle", 0.05))
     phi0 = [np.eye(nc)]
     for phi in transitions:
@@ -102,6 +107,7 @@ def with_output_oscillations(model, flight, times, **kw) -> np.ndarray:
         drive = model.drive(flight.sample(t))
         A = core_dynamics(drive, model.earth, model.baro)
         f, nu, Y, V = sv._tone_parts(model, drive, A, env)
+        f, Y, V = f[0], Y[0], V[0]
         a1, a2 = A[0][:, 3:6], (A[0] @ A[0])[:, 3:6]
         y, inverse = random_phase.slaved_responses(model, terms, flight, t - 1.0, np.array([1.0]))
         transient = J - (y[inverse[1]][:, :M] + 1j * y[inverse[1]][:, M:])
@@ -132,6 +138,7 @@ def with_output_oscillations(model, flight, times, **kw) -> np.ndarray:
                 for p in range(P):
                     missing.append((sv._unit(P, p), nc + c, V[p][:, c]))
         xe, xh, xc, X = sv._tilt_monomials(model, drive, A, env)              # W
+        X = X[0]
         phasor = np.exp(1j * xh * t_out)
         for sign in (1, -1):
             Xs = X * phasor[:, None] if sign > 0 else np.conj(X * phasor[:, None])
@@ -168,5 +175,5 @@ def with_output_oscillations(model, flight, times, **kw) -> np.ndarray:
             dP += 2 * (C @ Pxs.T @ Yp.conj().T + E @ Pxs.T @ Yp.conj().T).real
             dP += 2 * (Yp @ Pxs @ C.conj().T + Yp @ Pxs @ E.conj().T).real
             dP += 2 * (Yp @ P00 @ Yp.conj().T).real
-        out.append(result.core_cov[int(round(t_out)) - 1] + dP)
+        out.append(dP if terms_only else result.core_cov[int(round(t_out)) - 1] + dP)
     return np.array(out)

@@ -270,36 +270,22 @@ def _full_phase_average_gaps(case: str, times: np.ndarray) -> dict[str, np.ndarr
     return {o: output_sigma(ours, o) / output_sigma(reference, o) - 1 for o in outputs}
 
 
-#: the velocities' gaps at 1, 2, 5, 20, 60 s: twice the measured (docstring below)
-_VELOCITY_GAP = {"rest": [3.2e-5, 1.8e-5, 4.2e-6, 2.9e-7, 3.2e-8],
-                 "turn": [1e-3, 1.5e-4, 1e-4, 8.5e-7, 2.7e-8]}
-
-
 @pytest.mark.parametrize("case", ["rest", "turn"])
 def test_uniform_phases_match_the_full_phase_average_within_a_minute(case):
-    """Uniform phases with the slow state's start value (covins.vibration.start_value)
-    against the exact phase average of fixed-phase runs with every term,
-    at 1, 2, 5, 20 and 60 s: the positions, tilts and azimuth within 3e-7
-    at every time (measured: at rest 8.4e-10 after 1 s, 3.6e-13 after 60 s;
-    in the turn 1.4e-7, the north position after 2 s; without the start
-    value 8.5e-6 and 8.4e-6), the altitude within 3e-5 (1.2e-5 at rest
-    after 1 s, where its sigma is 7e-14 m and only vibration moves it,
-    2.2e-13 after 60 s; 1e-7 in the turn; without the start value 0.84 and
-    8.2e-4), every output at 60 s within 1e-6. The horizontal velocities
-    still miss the non-accumulating oscillations at the output times
-    (docs/vibration.md: horizontal 1.6e-5 at rest and 1.9e-5 in the turn,
-    1.6e-8 and 6.6e-10 after 60 s; the turn's vertical velocity 5.1e-4
-    after 1 s, 1.3e-8 after 60 s), bounded here at twice the measured."""
+    """Uniform phases (the slow state's start value, covins.vibration.start_value,
+    and the oscillations at the output times, covins.vibration.output_oscillations)
+    against the exact phase average of fixed-phase runs with every term, at
+    1, 2, 5, 20 and 60 s: every study output within 1e-9 at rest (measured
+    1.0e-10, the velocities after 1 s; without the output-time terms 1.6e-5,
+    without the start value too 0.84 in the altitude) and within 3e-7 in the
+    turn to 180 (measured 1.6e-7, the east velocity after 2 s: the sculling
+    fluctuation's slope correction, not carried, above; without the output-time
+    terms 5.1e-4, the vertical velocity after 1 s), so the issue's 1e-6 holds
+    for random phases at every output of both windows."""
     times = np.array([1.0, 2.0, 5.0, 20.0, 60.0])
     gaps = _full_phase_average_gaps(case, times)
     for name, gap in gaps.items():
-        if name.startswith("vel_"):
-            assert np.all(np.abs(gap) < _VELOCITY_GAP[case]), (name, gap)
-        elif name == "alt_ft":
-            assert np.all(np.abs(gap) < 3e-5), (name, gap)
-        else:
-            assert np.all(np.abs(gap) < 3e-7), (name, gap)
-        assert abs(gap[-1]) < 1e-6, (name, gap)
+        assert np.all(np.abs(gap) < (1e-9 if case == "rest" else 3e-7)), (name, gap)
 
 
 def test_sculling_polynomials_give_the_fixed_phase_sculling_drift():

@@ -163,7 +163,7 @@ def test_tone_terms_use_each_tones_own_frequency():
     _, nu1, y1, _ = _tone_parts(base, drive, A, alone)
     for a in range(3):
         assert nu2[2 * a + 1] == pytest.approx(nu1[a], rel=1e-15)
-        np.testing.assert_allclose(y2[2 * a + 1], y1[a], rtol=1e-12, atol=1e-12 * np.abs(y1).max())
+        np.testing.assert_allclose(y2[0, 2 * a + 1], y1[0, a], rtol=1e-12, atol=1e-12 * np.abs(y1).max())
 
 
 @pytest.mark.parametrize("tones", [3, 14])

@@ -32,7 +32,7 @@ try:  # numba compiles the kernel; without it the numpy twin runs
 except ImportError:  # pragma: no cover
     njit = None
 
-__all__ = ["advance", "advance_numpy", "source_factors"]
+__all__ = ["advance", "advance_numpy", "source_factors", "source_core_covariances"]
 
 #: A factor must give every variance of a source's initial covariance to this relative accuracy.
 _FACTOR_TOL = 1e-13
@@ -270,3 +270,17 @@ def advance(phi_a, phi_b, phi_d, q_cc, q_cs, q_ss, state, sources, record):
               noise_of_source, own_core.astype(np.int64), factor, rank.astype(np.int64),
               steps.astype(np.int64),
               out_cc, out_ss, out_diag, out_latlon, out_own)
+
+
+def source_core_covariances(sources, compiled: bool) -> np.ndarray:
+    """Each single-state source's core covariance (S, nc, nc) from the state
+    :func:`advance` (``compiled``) or :func:`advance_numpy` left in ``sources``:
+    L L' on the core rows of the factored ones (the compiled kernel carries
+    those as factors only), P_cc for the others."""
+    src_cc = sources[0].copy()
+    if compiled:
+        factor, rank = sources[8], sources[9]
+        nc = src_cc.shape[1]
+        f = np.nonzero(rank > 0)[0]
+        src_cc[f] = np.einsum("sik,sjk->sij", factor[f, :nc], factor[f, :nc])
+    return src_cc

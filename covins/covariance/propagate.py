@@ -40,7 +40,15 @@ from covins.covariance.sources import Source, has_noise, model_sources
 from covins.models.alignment import alignment_maps, covariance_from_maps
 from covins.models.model import ErrorModel
 
-__all__ = ["CovarianceResult", "propagate", "internal_grid"]
+__all__ = ["CovarianceResult", "propagate", "internal_grid", "OUTPUT_TERMS_TOL"]
+
+#: Random phases: the oscillations at the output times (covins.vibration.output_oscillations)
+#: are formed until, for eight records in a row, none changes a core variance by more than
+#: this relative amount (1e-6: 5e-7 of a sigma); they do not accumulate, and fall off as the
+#: errors grow. None leaves them out.
+OUTPUT_TERMS_TOL = 1e-6
+#: Records per batch of those terms.
+_OUTPUT_BATCH = 8
 
 
 @dataclass(frozen=True)
@@ -129,12 +137,13 @@ def _initial_state(model: ErrorModel, maps, sources, start=None):
     random states to the maps, its fluctuation sigma_j^2 C_j to P_cc
     (:func:`covins.vibration.start_value.start_entries`); a root of C_j from
     its eigenvectors would smear the rounding of its largest entries into the
-    small ones, so those sources are not factored.
+    small ones, so those sources are not factored. Last, the start entries
+    themselves (None without a start value).
     """
     T, weights = maps                               # P0 and the sources share them
     nc, n = model.n_core, model.layout.size
     sigma2_all = np.array([s.sigma0 ** 2 for s in model.layout.states])
-    fluct, responses = np.zeros((n, nc, nc)), None
+    fluct, responses, entries = np.zeros((n, nc, nc)), None, None
     if start is not None:
         from covins.vibration.random_phase import random_phase_terms
         from covins.vibration.start_value import start_entries
@@ -174,7 +183,7 @@ def _initial_state(model: ErrorModel, maps, sources, start=None):
             p_cs[i] = sigma2 * weights @ t
             p_ss[i] = sigma2
             roots[i, nc] = np.sqrt(sigma2 * weights)
-    return P0, p_cc, p_cs, p_ss, roots, blocks, responses, unfactored
+    return P0, p_cc, p_cs, p_ss, roots, blocks, responses, unfactored, entries
 
 
 def _live_blocks(model: ErrorModel) -> ErrorModel:
@@ -357,7 +366,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         # the recursion's initial state: at t = 0, or the slow state's start
         start = start_job.result() if start_job is not None else None
         initial = base if start is None else _initial_state(model, maps, sources, start)
-        P0, src_cc, src_cs, src_ss, roots, block_state, J0, unfactored = initial
+        P0, src_cc, src_cs, src_ss, roots, block_state, J0, unfactored, entries = initial
         src_cc, src_cs, src_ss, roots = (src_cc[single], src_cs[single], src_ss[single],
                                          roots[single])
         p_cc, p_cs, p_ss = P0[:nc, :nc].copy(), P0[:nc, nc:].copy(), np.diag(P0)[nc:].copy()
@@ -365,8 +374,15 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
                *source_factors(roots, src_noise | unfactored[single]))
         if terms is not None:
             J = np.zeros((nc, 2 * terms.n_columns)) if J0 is None else J0.copy()
+        window = None           # random phases, the core coupling: the output-time oscillations
+        if entries is not None and OUTPUT_TERMS_TOL is not None:
+            from covins.vibration.output_oscillations import OutputWindow
+
+            window = OutputWindow(model, flight, terms, entries,
+                                  np.einsum("k,kij->ij", maps[1], maps[0][:, :nc]),
+                                  sources if budget else None, single, OUTPUT_TERMS_TOL)
         if record[0] == 0:          # output at t = 0: the initial state
-            P00, at0_cc, _, at0_ss, _, at0_blocks, _, _ = base
+            P00, at0_cc, _, at0_ss, _, at0_blocks, _, _, _ = base
             at0_cc, at0_ss = at0_cc[single], at0_ss[single]
             out_cc[0], out_ss[0] = P00[:nc, :nc], np.diag(P00)[nc:]
             b_core[0, single] = np.diagonal(at0_cc, axis1=1, axis2=2)
@@ -383,24 +399,60 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             if ahead < steps:
                 pending.append(pool.submit(discretise, ahead))
             sel = outputs_in(lo, hi)
+            local = record[sel] - lo - 1                  # the local step of each record
             rec_cc, rec_ss = np.empty((sel.size, nc, nc)), np.empty((sel.size, ns))
             S1 = single.size
             rec_diag, rec_ll, rec_own = (np.empty((sel.size, S1, nc)), np.empty((sel.size, S1)),
                                          np.empty((sel.size, S1)))
-            kernel(ops.phi_a, ops.phi_b, ops.phi_d, ops.q_cc, ops.q_cs, ops.q_ss,
-                   (p_cc, p_cs, p_ss), src if budget else None,
-                   (record[sel] - lo - 1, rec_cc, rec_ss, rec_diag, rec_ll, rec_own))
-            block_rec = []
-            for state, cols, slots in zip(block_state if budget else (), block_cols,
-                                          block_slots):
-                # a block source: the total's recursion with only its states
-                b_cc, b_ss = np.empty((sel.size, nc, nc)), np.empty((sel.size, cols.stop - cols.start))
-                kernel(ops.phi_a, ops.phi_b[:, :, cols], ops.phi_d[:, cols], ops.q_cc[:, slots],
-                       ops.q_cs[:, :, cols], ops.q_ss[:, cols], state, None,
-                       (record[sel] - lo - 1, b_cc, b_ss, None, None, None))
-                block_rec.append((b_cc, b_ss))
+            block_rec = [(np.empty((sel.size, nc, nc)), np.empty((sel.size, c.stop - c.start)))
+                         for c in (block_cols if budget else ())]
+            extra_diag, extra_ll = np.zeros((sel.size, S, nc)), np.zeros((sel.size, S))
             if terms is not None:
+                if window is not None:                    # for the responses at the records
+                    window.responses = (J.copy(), responses)
                 dP, d_diag, d_ll = advance_responses(J, terms, responses, weights)
+
+            def run(a: int, b: int, r0: int, r1: int):
+                """The recursion over local steps a..b-1, recording r0..r1-1."""
+                if b <= a:
+                    return
+                steps_ab = local[r0:r1] - a
+                kernel(ops.phi_a[a:b], ops.phi_b[a:b], ops.phi_d[a:b], ops.q_cc[a:b],
+                       ops.q_cs[a:b], ops.q_ss[a:b], (p_cc, p_cs, p_ss), src if budget else None,
+                       (steps_ab, rec_cc[r0:r1], rec_ss[r0:r1], rec_diag[r0:r1], rec_ll[r0:r1],
+                        rec_own[r0:r1]))
+                for state, cols, slots, (b_cc, b_ss) in zip(block_state if budget else (),
+                                                            block_cols, block_slots, block_rec):
+                    # a block source: the total's recursion with only its states
+                    kernel(ops.phi_a[a:b], ops.phi_b[a:b, :, cols], ops.phi_d[a:b, cols],
+                           ops.q_cc[a:b, slots], ops.q_cs[a:b, :, cols], ops.q_ss[a:b, cols],
+                           state, None, (steps_ab, b_cc[r0:r1], b_ss[r0:r1], None, None, None))
+
+            done, at = 0, 0                               # records and steps done
+            while window is not None and done < sel.size:
+                # random phases: the oscillations at the outputs while they matter
+                batch = range(done, min(sel.size, done + _OUTPUT_BATCH))
+                for r in batch:
+                    window.advance_to(ops.phi_a, at, local[r] + 1)
+                    run(at, local[r] + 1, r, r + 1)
+                    at = local[r] + 1
+                    window.snapshot(r, p_cc, p_cs, p_ss, src if budget else None,
+                                    block_state if budget else (), compiled)
+                part = slice(batch[0], batch[-1] + 1)
+                w_cc, w_diag, w_ll = window.terms(
+                    times[sel[part]], batch,
+                    np.diagonal(rec_cc[part] + dP[part], axis1=1, axis2=2))
+                rec_cc[part] += w_cc
+                if budget:
+                    extra_diag[part] += w_diag
+                    extra_ll[part] += w_ll
+                done = batch[-1] + 1
+                if window.stage == 3:
+                    window = None                         # below the tolerance: done
+            if window is not None:
+                window.advance_to(ops.phi_a, at, hi - lo)
+            run(at, hi - lo, done, sel.size)
+            if terms is not None:
                 rec_cc += dP
                 if budget:
                     has = aff_src >= 0
@@ -415,6 +467,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
                     for i, (b_cc, b_ss) in zip(whole_at, block_rec):
                         b_core[span, i] = np.diagonal(b_cc, axis1=1, axis2=2)
                         b_latlon[span, i], b_own[span, i] = b_cc[:, 1, 0], b_ss.sum(axis=1)
+                    b_core[span] += extra_diag
+                    b_latlon[span] += extra_ll
             if progress is not None:
                 progress(hi, steps)
     out_var = np.concatenate([np.diagonal(out_cc, axis1=1, axis2=2), out_ss], axis=1)

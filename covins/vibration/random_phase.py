@@ -380,8 +380,15 @@ def slaved_responses(model, terms: RandomPhaseTerms, flight, t0, h):
 
 def _responses_at(terms: RandomPhaseTerms, X: np.ndarray, t: np.ndarray) -> np.ndarray:
     """y = X sum_b e_b(t) U_b at a few points: (P, n_c, 2 M)."""
+    return _responses_from(terms, X, _phasors(terms, t))
+
+
+def _responses_from(terms: RandomPhaseTerms, X: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """y = X sum_b e_b U_b for the phasors e (P, 2 F) at the points: (P, n_c, 2 M)."""
     P, nc, width = X.shape
-    Xe = _phasors(terms, t)[:, None, :, None] * X[:, :, None, :]        # (P, nc, 2F, 4 n_w)
+    if P == 0:
+        return np.zeros((0, nc, terms.phasor_map.shape[1]))
+    Xe = e[:, None, :, None] * X[:, :, None, :]                          # (P, nc, 2F, 4 n_w)
     return np.asarray(Xe.reshape(P * nc, -1) @ terms.phasor_map).reshape(P, nc, -1)
 
 
@@ -495,6 +502,25 @@ def chunk_responses(model, terms: RandomPhaseTerms, flight, t0, h, phi_a, record
     return ChunkResponses(starts, y[:starts.size], y[starts.size:], cumulative[ends],
                           np.searchsorted(starts, record, side="right") - 1, cumulative[record],
                           X_rec, _phasors(terms, t[end_pt[record]]), yy, yy_diag, yy_latlon)
+
+
+def responses_at_records(J: np.ndarray, terms: RandomPhaseTerms, chunk: ChunkResponses,
+                         rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The unit responses at records ``rows`` of a chunk, J = y + Phi H, from J
+    (n_c, 2 M) at its start (left as it is): their slaved part y and their
+    transient Phi H, each (len(rows), n_c, 2 M) in [Re | Im] (the segments
+    of :func:`advance_responses`)."""
+    rows = np.asarray(rows, dtype=int)
+    y = _responses_from(terms, chunk.X[rows], chunk.phasors[rows])
+    transient = np.zeros_like(y)
+    J = J.copy()
+    for s in range(chunk.starts.size):
+        H = J - chunk.y_first[s]
+        here = np.nonzero(chunk.segment[rows] == s)[0]
+        if here.size:
+            transient[here] = chunk.phi[rows[here]] @ H
+        J = chunk.y_last[s] + chunk.transition[s] @ H
+    return y, transient
 
 
 def advance_responses(J: np.ndarray, terms: RandomPhaseTerms, chunk: ChunkResponses,

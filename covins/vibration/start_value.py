@@ -115,8 +115,9 @@ def _unit(P: int, p: int, sign: int = 1) -> np.ndarray:
 
 
 def _tone_parts(model, drive, A, env):
-    """Per phase p = (axis a, tone l): f_p = C_s^n e_a A_al / 2 (3,), its
-    angular frequency, and the coefficients of e^{j alpha_p} in Y and V
+    """Per phase p = (axis a, tone l), at the N points of ``drive`` (A (N, n_c, n_c)):
+    f_p = C_s^n e_a A_al e^{j nu_l t} / 2 (N, P, 3), its angular frequency (P,),
+    and the coefficients of e^{j alpha_p} in Y and V (N, P, ...)
     (:func:`covins.vibration.oscillatory.oscillating_parts` without the 2 Re):
 
         Y_p = N(f_p / (j nu)^(1..3)),  V_p = -N_(1, 2, 3)(f_p / (j nu)^(2..4), B),
@@ -126,37 +127,39 @@ def _tone_parts(model, drive, A, env):
 
     nu = 2 * np.pi * np.asarray(env.frequency, dtype=float)
     K = nu.size
-    nc, P = A.shape[-1], 3 * K
-    c_sn, a1, a2 = drive.c_sn[0], A[0][:, _VEL], (A[0] @ A[0])[:, _VEL]
-    B = model.evaluate(drive).coupling[0]
-    cols = np.nonzero(np.any(B[_ATT] != 0, axis=0))[0]
-    Bt = B[_ATT][:, cols]
-    f = np.zeros((P, 3), dtype=complex)
+    N, nc, P = A.shape[0], A.shape[-1], 3 * K
+    c_sn, a1, a2 = drive.c_sn, A[:, :, _VEL], (A @ A)[:, :, _VEL]
+    B = model.evaluate(drive).coupling
+    cols = np.nonzero(np.any(B[:, _ATT] != 0, axis=(0, 1)))[0]
+    Bt = B[:, _ATT][:, :, cols]
+    f = np.zeros((N, P, 3), dtype=complex)
     h = np.zeros(P)
-    Y = np.zeros((P, nc, nc), dtype=complex)
-    V = np.zeros((P, nc, B.shape[1]), dtype=complex)
-    t = float(drive.time[0])
+    Y = np.zeros((N, P, nc, nc), dtype=complex)
+    V = np.zeros((N, P, nc, B.shape[2]), dtype=complex)
+    t = np.asarray(drive.time, dtype=float)
     for a in range(3):
         for l in range(K):
             p = a * K + l
             jn = 1j * nu[l]
-            f[p] = c_sn[:, a] * env.amplitude[a, l] / 2 * np.exp(jn * t)
+            f[:, p] = c_sn[:, :, a] * (env.amplitude[a, l] / 2 * np.exp(jn * t))[:, None]
             h[p] = nu[l]
-            x = [_skew(f[p] / jn**q) for q in range(1, 5)]
-            Y[p][:, _ATT] = a1 @ x[1] + a2 @ x[2]
-            Y[p][_VEL, _ATT] += x[0]
+            x = [_skew(f[:, p] / jn**q) for q in range(1, 5)]
+            Y[:, p, :, _ATT] = a1 @ x[1] + a2 @ x[2]
+            Y[:, p, _VEL, _ATT] += x[0]
             if cols.size:
                 v = 2 * (a1 @ (x[2] @ Bt)) + 3 * (a2 @ (x[3] @ Bt))
-                v[_VEL] += x[1] @ Bt
-                V[p][:, cols] = -v
+                v[:, _VEL] += x[1] @ Bt
+                V[:, p][:, :, cols] = -v
     return f, h, Y, V
 
 
 def _tilt_monomials(model, drive, A, env):
     """The tilt oscillation X_l = L^{-1} B_l of the vibrated blocks, monomial by
     monomial (:func:`covins.vibration.oscillatory._tilt_terms`: two Neumann
-    terms): (exponents (R, P), angular frequency (R,), layout column (R,),
-    X (R, 3)), X e^{j m.alpha} the oscillation of that column there."""
+    terms), at the N points of ``drive``: (exponents (R, P), angular frequency
+    (R,), layout column (R,), X (N, R, 3)), X e^{j m.alpha} the oscillation of
+    that column there. The monomials do not depend on the point (u = C_s^n
+    times a unit column is zero only where that column is)."""
     from covins.models.blocks import unit_force_columns
     from covins.vibration.oscillatory import _vibrated_blocks
     from covins.vibration.rectification import PAIRS
@@ -166,31 +169,31 @@ def _tilt_monomials(model, drive, A, env):
     P = 3 * K
     tol = 1e-9 * nu.max()
     layout = model.layout
-    c_sn, fbar, At = drive.c_sn[0], drive.f_s[0], A[0][_ATT]
+    c_sn, fbar, At = drive.c_sn, drive.f_s, A[:, _ATT]
     amp = env.amplitude
     exps, harm, cols, X = [], [], [], []
 
     def add(m, w, col, u, row0, a):
         """a u on rows row0.. at angular frequency w: its tilt oscillation."""
         jn = 1j * w
-        x = (At[:, row0:row0 + 3] @ u) / jn
+        x = (At[:, :, row0:row0 + 3] @ u[..., None])[..., 0] / jn
         if row0 == 6:
             x = x + u
         exps.append(m)
         harm.append(w)
         cols.append(col)
-        X.append(a * x / jn)
+        X.append(np.asarray(a)[..., None] * x / jn)
 
     for block in _vibrated_blocks(model):
         first = layout[block.name].start
         if block.type.name == "gyro_g2":
             for i in range(3):
                 a, b = PAIRS[i]
-                u = -c_sn[:, i]
+                u = -c_sn[:, :, i]
                 for l in range(K):
                     # fbar_a v~_b + v~_a fbar_b
-                    add(_unit(P, b * K + l), nu[l], first + i, u, 6, fbar[a] * amp[b, l] / 2)
-                    add(_unit(P, a * K + l), nu[l], first + i, u, 6, fbar[b] * amp[a, l] / 2)
+                    add(_unit(P, b * K + l), nu[l], first + i, u, 6, fbar[:, a] * amp[b, l] / 2)
+                    add(_unit(P, a * K + l), nu[l], first + i, u, 6, fbar[:, b] * amp[a, l] / 2)
                     for m in range(K):
                         pr = amp[a, l] * amp[b, m] / 4
                         add(_unit(P, a * K + l) + _unit(P, b * K + m), nu[l] + nu[m],
@@ -206,14 +209,14 @@ def _tilt_monomials(model, drive, A, env):
             for ax in range(3):
                 for j in range(unit.shape[2]):
                     u = sign * c_sn @ unit[ax, :, j]
-                    if not np.any(u):
+                    if not np.any(unit[ax, :, j]):
                         continue
                     for l in range(K):
                         add(_unit(P, ax * K + l), nu[l], first + j, u, row0, amp[ax, l] / 2)
     if not exps:
         return (np.zeros((0, P), dtype=np.int8), np.zeros(0),
-                np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=complex))
-    return np.array(exps), np.array(harm), np.array(cols), np.array(X)
+                np.zeros(0, dtype=np.int64), np.zeros((A.shape[0], 0, 3), dtype=complex))
+    return np.array(exps), np.array(harm), np.array(cols), np.stack(X, axis=1)
 
 
 def _pair_monomials(env, a: int, b: int, K: int) -> dict[float, list[tuple[np.ndarray, float]]]:
@@ -303,16 +306,14 @@ def _mix(keys: np.ndarray) -> np.ndarray:
     return out
 
 
-def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
-    """The distinct pairs (+-m, column), each as the first of its pair with
-    the summed coefficients of both (a term at -m is conj(c) at m): grouped by
-    integer keys (three bits per exponent, |m_i| <= 3) rather than a sort of
-    the rows themselves. Returns exponents, columns and coefficients."""
+def _groups(exps: np.ndarray, cols: np.ndarray):
+    """Each row's group among the distinct pairs (+-m, column), whether the
+    row is its pair's second (its term is conj(c) at the first), and one row
+    of each group: grouped by integer keys (three bits per exponent,
+    |m_i| <= 3) rather than a sort of the rows themselves."""
     if exps.size and np.abs(exps).max() > 3:
-        raise ValueError("start-value monomials beyond the third power of a tone")
+        raise ValueError("phase monomials beyond the third power of a tone")
     keys, flip = _keys(exps, cols)
-    coef = coef.copy()
-    coef[flip] = np.conj(coef[flip])
     # one sort on the mix of the keys, then a check that equal mixes are
     # equal keys (else the exact sort on all of them)
     mix = _mix(keys)
@@ -322,9 +323,17 @@ def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
         order = np.lexsort(keys.T[::-1])
         same = np.all(np.diff(keys[order], axis=0) == 0, axis=1)
     new = np.concatenate([[True], ~same])
-    first = order[new]
     group = np.empty(order.size, dtype=np.int64)            # each row's group
     group[order] = np.cumsum(new) - 1
+    return group, flip, order[new]
+
+
+def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
+    """The distinct pairs (+-m, column) (:func:`_groups`), each as the first of
+    its pair with the summed coefficients of both (a term at -m is conj(c)
+    at m). Returns exponents, columns and coefficients."""
+    group, flip, first = _groups(exps, cols)
+    coef = np.where(flip[:, None], np.conj(coef), coef)
     summed = np.empty((first.size,) + coef.shape[1:], dtype=complex)
     for i in range(coef.shape[1]):                          # sums per group
         summed[:, i] = (np.bincount(group, coef[:, i].real, first.size)
@@ -393,6 +402,7 @@ def start_value(model, flight, terms) -> StartValue | None:
     drive = model.drive(flight.sample(t, phase=0))
     A = core_dynamics(drive, model.earth, model.baro)
     f, nu_p, Yp, Vp = _tone_parts(model, drive, A, env)
+    f, Yp, Vp = f[0], Yp[0], Vp[0]                      # the one point
     a1, a2 = A[0][:, _VEL], (A[0] @ A[0])[:, _VEL]
     parts_e, parts_c, parts_x = [], [], []               # exponents, columns, coefficients
 
@@ -430,6 +440,7 @@ def start_value(model, flight, terms) -> StartValue | None:
         parts_x.append(-(Vp[:, None, :, c] * pc[None, :, None]).reshape(-1, nc))
     # -W0: f_p x X^(+-) / (j mu)^q, Neumann sum in A
     xe, xh, xc, X = _tilt_monomials(model, drive, A, env)
+    X = X[0]
     if xe.shape[0]:
         phasor = np.exp(1j * xh * t[0])
         for sign in (1, -1):

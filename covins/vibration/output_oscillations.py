@@ -1,0 +1,610 @@
+"""Random phases: the vibration's oscillations at the output times.
+
+With fixed phases the propagator carries the vibration in the core's
+f^n x tilt coupling through x_c = (I + Y) x_slow + Z s
+(:func:`covins.vibration.oscillatory.fixed_phase_step`). Under random
+phases the recursion carries the slow state (its phase-free part X_0, the
+random states z_q = s_j p_q(alpha) through their responses R_q z_q,
+R_q = P_cz_q / Var z_q, the unit responses' transients and the start value's
+rest, :mod:`covins.vibration.start_value`) and the unit responses'
+oscillation y (:mod:`covins.vibration.random_phase`); at an output time the
+error is x_c, whose oscillations Y x_slow and the W, V parts of Z are not
+in that state.
+
+Group every term by its phase monomial e^{j n.alpha} (each pair +-n once)
+and sensor state s_j: for independent uniform phases two terms correlate
+only on equal monomials, so with C_n the carried and E_n the missing
+coefficients (n_c, n) on n and P = diag(sigma^2) the sensor states'
+variances, the output-time oscillations add
+
+    dP = sum_{n != 0} 2 Re[(C_n + E_n) P (C_n + E_n)^H - C_n P C_n^H]
+         + D_0 P_sx^T + P_sx D_0^T + D_0 P D_0^T,          D_0 = 2 Re E_0,
+         + sum_p 2 Re[K_p P_sx^T Y_p^H + Y_p P_sx K_p^H + Y_p P_00 Y_p^H],
+
+K_p = C_p + E_p on the single monomial e_p (the last line is Y_p X_0), with
+P_sx = E[X_0 x_o^T] (the recursion's P_cs; Phi(t, 0) T_c sigma^2 for the
+initial core errors) and P_00 = Cov(X_0) (P_cc less R_q R_q^T Var z_q).
+The carried terms: the responses' J_c amp (oscillation and transient), the
+random states' rho_m = sum_q p_q,m R_q, the start rest Phi(t, 0) c; the
+missing ones: Y_p (and its conjugate on -e_p) times the transients and
+rho_m, V_p (on a random state, times its polynomial), and
+W = sum_q A^{q-1} f_p x X^(+-) / (j mu)^q per tone p of f and monomial of
+the tilt oscillation X (mu = nu_p +- nu != 0; mu = 0 is the sculling
+drift, carried). Every term is linear in one sensor state, so each sensor
+state's share is its own (the budget), and Y_p P_00 Y_p^H splits with
+P_00 over the sources.
+
+The monomials and their grouping depend on the environment only, so they
+are found once (:func:`output_oscillations`) and the coefficients are
+formed per output by small products, summed per group and put through the
+quadratic form by two compiled passes (:func:`output_terms`). The part
+quadratic in the random states' responses has a closed form over the groups
+(:func:`random_state_terms`). These terms do not accumulate: against the
+sigmas they fall off as the errors grow, the part that grows with the
+random states (that closed form and Y_p P_00 Y_p^H) the slowest, so the
+propagator forms every term, then only that part, while they matter
+(:class:`OutputWindow`, ``covins.covariance.propagate.OUTPUT_TERMS_TOL``).
+Reference: the brute bookkeeping of tests/_output_oscillations.py, and the
+exact phase average of fixed-phase runs (tests/test_vibration_sculling.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+
+from covins.models.core import core_dynamics
+from covins.vibration.start_value import (_keys, _groups, _random_states, _response_monomials,
+                                          _tilt_monomials, _tone_parts)
+
+try:  # numba compiles the group sums; without it a numpy form runs
+    from numba import njit
+except ImportError:  # pragma: no cover
+    njit = None
+
+__all__ = ["OutputOscillations", "OutputWindow", "output_oscillations", "output_terms"]
+
+_ATT, _VEL = slice(6, 9), slice(3, 6)
+
+
+@dataclass(frozen=True)
+class OutputOscillations:
+    """The monomials of the output-time oscillations and their groups.
+
+    Entries come in a fixed order (carried: responses, random states, start
+    rest; missing: Y times transients, Y times the random states, V, W);
+    each entry has its group among the G distinct (+-n, column) and is
+    conjugated where it is its pair's second.
+
+    Attributes
+    ----------
+    response : tuple
+        Response column c_r and amplitude a_r of each response monomial.
+    rho : ndarray (N_m, n_q) complex
+        p_q,m of the random states' distinct (monomial, coefficient) rows.
+    random_states : ndarray (n_q,)
+        Their layout indices.
+    rho_carried : ndarray
+        The rows carried once (the first of each pair +-m).
+    v_entries : tuple
+        (tone p, column of V, coefficient) of each V entry.
+    v_columns : ndarray
+        The columns of V the structure has (rebuilt if another appears).
+    w_live : ndarray (2, P, R) bool
+        The W entries (mu != 0) per sign, tone and tilt monomial.
+    rest : ndarray (N_r, n_c) complex
+        The start rest's coefficients.
+    carried_flip, missing_flip : ndarray bool
+    carried_group, missing_group : ndarray int
+        Each entry's group.
+    carried_cuts, missing_cuts : tuple
+        Where each part of the entries starts and ends.
+    monomial : ndarray (G, P) int8
+        Each group's monomial (the first of its pair).
+    column : ndarray (G,)
+        Each group's layout column.
+    zero : ndarray (G,) bool
+        The phase-free groups.
+    single : tuple
+        (tone p, group, flip) of the groups on the single monomials +-e_p.
+    random_pairs : tuple
+        The part quadratic in the random states' responses (:func:`random_state_terms`):
+        operator pairs (a, a') (a < P: Y_p; a >= P: conj(Y_{a-P})), their
+        weights Gamma (B, n_q, n_q) and each random state's coefficient column.
+    """
+
+    response: tuple
+    rho: np.ndarray
+    random_states: np.ndarray
+    rho_carried: np.ndarray
+    v_entries: tuple
+    v_columns: np.ndarray
+    w_live: np.ndarray
+    rest: np.ndarray
+    carried_flip: np.ndarray
+    missing_flip: np.ndarray
+    carried_group: np.ndarray
+    missing_group: np.ndarray
+    carried_cuts: tuple
+    missing_cuts: tuple
+    monomial: np.ndarray
+    column: np.ndarray
+    zero: np.ndarray
+    single: tuple
+    random_pairs: tuple
+
+
+def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
+    """The structure of the output-time oscillations of a random-phase model
+    with the core coupling (``terms``: :func:`covins.vibration.random_phase.random_phase_terms`;
+    ``rest``: the start value's (exponents, columns, coefficients),
+    :attr:`covins.vibration.start_value.StartEntries.rest`; ``v_columns``: the
+    sensor columns (into s) on which V has entries)."""
+    env = model.vibration_random
+    K = np.asarray(env.frequency).size
+    P, nc = 3 * K, model.n_core
+    eye = np.eye(P, dtype=np.int8)
+    rc, rm, ra, rs = _response_monomials(model, terms)
+    randoms = _random_states(model)
+    rows: dict = {}
+    pcs = []
+    for qi, (j, poly) in enumerate(randoms.values()):
+        for m, pc in poly.items():
+            pcs.append((rows.setdefault((m, j), len(rows)), qi, pc))
+    rho = np.zeros((len(rows), len(randoms)), dtype=complex)
+    for r, qi, pc in pcs:
+        rho[r, qi] += pc
+    me = np.array([m for m, _ in rows], dtype=np.int8).reshape(-1, P)
+    mj = np.array([j for _, j in rows], dtype=np.int64)
+    rho_carried = np.nonzero(~_keys(me, mj)[1])[0] if mj.size else np.zeros(0, np.int64)
+    # V: a plain column on e_p; a random state's on e_p + m of its polynomial
+    vp, vc, vx, v_e, v_j = [], [], [], [], []
+    for c in v_columns:
+        if nc + c in randoms:
+            j, poly = randoms[nc + c]
+            for m, pc in poly.items():
+                for p in range(P):
+                    vp.append(p), vc.append(c), vx.append(pc)
+                    v_e.append(eye[p] + np.array(m, dtype=np.int8)), v_j.append(j)
+        else:
+            for p in range(P):
+                vp.append(p), vc.append(c), vx.append(1.0)
+                v_e.append(eye[p]), v_j.append(nc + c)
+    xe, xh, xc, _ = _tilt_monomials(model, _probe_drive(model), np.zeros((1, nc, nc)), env)
+    nu = 2 * np.pi * np.asarray(env.frequency, dtype=float)
+    nu_p = np.tile(nu, 3)
+    w_live = np.stack([np.abs(nu_p[:, None] + s * xh[None, :]) > 1e-9 * nu.max()
+                       for s in (1, -1)])
+    re, rcol, rx = rest if len(rest) else (np.zeros((0, P), np.int8), np.zeros(0, np.int64),
+                                            np.zeros((0, nc), complex))
+    carried_e = [rm, me[rho_carried], re]
+    carried_j = [rs, mj[rho_carried], rcol]
+    missing_e = [(s * eye[:, None, :] + rm[None]).reshape(-1, P) for s in (1, -1)]
+    missing_j = [np.tile(rs, P)] * 2
+    missing_e.append((eye[:, None, :] + me[None]).reshape(-1, P))
+    missing_j.append(np.tile(mj, P))
+    missing_e.append(np.array(v_e, dtype=np.int8).reshape(-1, P))
+    missing_j.append(np.array(v_j, dtype=np.int64))
+    for i, s in enumerate((1, -1)):
+        e = (eye[:, None, :] + s * xe[None]).reshape(-1, P)
+        missing_e.append(e[w_live[i].reshape(-1)])
+        missing_j.append(np.tile(xc, P)[w_live[i].reshape(-1)])
+    exps = np.concatenate(carried_e + missing_e)
+    cols = np.concatenate(carried_j + missing_j)
+    group, flip, first = _groups(exps, cols)
+    nC = sum(len(c) for c in carried_j)
+    carried_cuts = tuple(np.cumsum([0] + [len(c) for c in carried_j]).tolist())
+    missing_cuts = tuple(np.cumsum([0] + [len(c) for c in missing_j]).tolist())
+    G = first.size
+
+    gexp = exps[first] * np.where(flip[first], -1, 1).astype(np.int8)[:, None]   # canonical
+    zero = ~np.any(gexp != 0, axis=1)
+    nz = np.count_nonzero(gexp, axis=1)
+    single_g = np.nonzero((nz == 1) & (np.abs(gexp).sum(axis=1) == 1))[0]
+    single_p = np.argmax(np.abs(gexp[single_g]), axis=1)
+    single_flip = gexp[single_g, single_p] < 0          # stored as -e_p: conjugate
+    # Y_p rho_m (the missing part's third piece) against itself: Gamma =
+    # sum_g sigma_g^2 u_g u_g^H, u_g[a, q] the coefficients of Y_a R_q in group g
+    lo, hi = nC + missing_cuts[2], nC + missing_cuts[3]
+    Nm, nq = rho.shape
+    e2_flip = flip[lo:hi]
+    m_of = np.tile(np.arange(Nm), P)
+    a_of = np.repeat(np.arange(P), Nm) + P * e2_flip
+    coef = np.where(e2_flip[:, None], np.conj(rho[m_of]), rho[m_of])
+    sigma2 = np.array([st.sigma0 ** 2 for st in model.layout.states])
+    U = sparse.csr_matrix((coef.ravel(), (np.repeat(group[lo:hi], nq),
+                                          (a_of[:, None] * nq + np.arange(nq)).ravel())),
+                          shape=(G, 2 * P * nq))
+    gamma = (U.conj().T @ sparse.diags(sigma2[cols[first]]) @ U).toarray()
+    gamma = gamma.reshape(2 * P, nq, 2 * P, nq).transpose(0, 2, 1, 3)
+    pa, pb = np.nonzero(np.any(gamma != 0, axis=(2, 3)))
+    q_column = np.array([j for j, _ in randoms.values()], dtype=np.int64)
+    return OutputOscillations((rc, ra), rho, np.array(list(randoms), dtype=np.int64),
+                              rho_carried, (np.array(vp, np.int64), np.array(vc, np.int64),
+                                            np.array(vx, complex)),
+                              np.asarray(sorted(v_columns), dtype=np.int64), w_live,
+                              rx, flip[:nC], flip[nC:], group[:nC].copy(), group[nC:].copy(),
+                              carried_cuts, missing_cuts,
+                              gexp, cols[first], zero, (single_p, single_g, single_flip),
+                              (pa, pb, np.conj(gamma[pa, pb]), q_column))
+
+
+def _group_sums_loop(values, group, flip, out):
+    """out[group[e]] += values[e] (its conjugate where flip[e]): the entries'
+    sums per group, a scatter over the entries."""
+    for e in range(values.shape[0]):
+        g = group[e]
+        if flip[e]:
+            for i in range(values.shape[1]):
+                out[g, i] += values[e, i].conjugate()
+        else:
+            for i in range(values.shape[1]):
+                out[g, i] += values[e, i]
+
+
+def _group_sums_numpy(values, group, flip, out):
+    v = np.where(flip[:, None], np.conj(values), values)
+    for i in range(values.shape[1]):
+        out[:, i] += (np.bincount(group, v[:, i].real, out.shape[0])
+                      + 1j * np.bincount(group, v[:, i].imag, out.shape[0]))
+
+
+_group_sums = (njit(cache=True, nogil=True)(_group_sums_loop) if njit is not None
+               else _group_sums_numpy)
+
+
+def _group_form_loop(Z, Cg, weight, column, dP, per, per_ll):
+    """sum_g w_g Re(Z_g Z_g^H - C_g C_g^H) into dP (lower triangle), and per
+    layout column the diagonal (per) and the (1, 0) element (per_ll)."""
+    G, nc = Z.shape
+    for g in range(G):
+        w = weight[g]
+        if w == 0.0:
+            continue
+        j = column[g]
+        for i in range(nc):
+            zr, zi, cr, ci = Z[g, i].real, Z[g, i].imag, Cg[g, i].real, Cg[g, i].imag
+            for k in range(i + 1):
+                dP[i, k] += w * ((zr * Z[g, k].real + zi * Z[g, k].imag)
+                                 - (cr * Cg[g, k].real + ci * Cg[g, k].imag))
+            per[j, i] += w * ((zr * zr + zi * zi) - (cr * cr + ci * ci))
+        per_ll[j] += w * ((Z[g, 1].real * Z[g, 0].real + Z[g, 1].imag * Z[g, 0].imag)
+                          - (Cg[g, 1].real * Cg[g, 0].real + Cg[g, 1].imag * Cg[g, 0].imag))
+
+
+def _group_form_numpy(Z, Cg, weight, column, dP, per, per_ll):
+    w = weight[:, None]
+    dP += np.tril((Z.T @ np.conj(w * Z) - Cg.T @ np.conj(w * Cg)).real)
+    np.add.at(per, column, w * (np.abs(Z) ** 2 - np.abs(Cg) ** 2))
+    np.add.at(per_ll, column, weight * (Z[:, 1] * np.conj(Z[:, 0])
+                                        - Cg[:, 1] * np.conj(Cg[:, 0])).real)
+
+
+_group_form = (njit(cache=True, nogil=True)(_group_form_loop) if njit is not None
+               else _group_form_numpy)
+
+
+def _probe_drive(model):
+    """A drive at one point: the monomials of the tilt oscillation do not
+    depend on it (only their coefficients)."""
+    from covins.models.blocks import Drive
+
+    z, z3 = np.zeros(1), np.zeros((1, 3))
+    return Drive(time=z, lat=z, alt=z, ground_speed=z, vel=z3, f_n=z3,
+                 c_sn=np.eye(3)[None].copy(), f_s=z3, w_s=z3)
+
+
+def v_columns(model, drive) -> np.ndarray:
+    """The sensor columns (into s) whose coupling reaches the tilt rows at
+    the points of ``drive``: those V has entries on."""
+    B = model.evaluate(drive).coupling
+    return np.nonzero(np.any(B[:, _ATT] != 0, axis=(0, 1)))[0]
+
+
+def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_x, R,
+                 sigma2, phi0):
+    """The output-time oscillations' covariance at a batch of O outputs.
+
+    Parameters
+    ----------
+    osc : OutputOscillations
+    model, flight
+    times : ndarray (O,)
+    J, transient : ndarray (O, n_c, M) complex
+        The unit responses and their transients (J - y) there.
+    p_x : ndarray (O, n_c, n)
+        P_sx = E[X_0 x_o^T] per layout column (zero on the random states).
+    R : ndarray (O, n_q, n_c)
+        Each random state's response R_q = P_cz_q / Var z_q.
+    sigma2 : ndarray (n,)
+        The sensor states' (and initial errors') variances.
+    phi0 : ndarray (O, n_c, n_c)
+        The core transition Phi(t, 0) (the start rest's propagation).
+
+    Returns
+    -------
+    dP : ndarray (O, n_c, n_c)
+        Without the Y_p P_00 Y_p^H terms (:func:`tilt_terms`).
+    per_column : ndarray (O, n, n_c)
+        Each layout column's share of the core variances.
+    per_column_latlon : ndarray (O, n)
+        ... of cov(lat, lon).
+    Y : ndarray (O, P, n_c, 3) complex
+        Y_p on the tilt columns (for :func:`tilt_terms`).
+    """
+    env = model.vibration_random
+    nc, O, n = model.n_core, times.size, sigma2.size
+    drive = model.drive(flight.sample(times))
+    A = core_dynamics(drive, model.earth, model.baro)
+    f, nu, Y, V = _tone_parts(model, drive, A, env)
+    Yt = np.ascontiguousarray(Y[..., _ATT])                            # (O, P, nc, 3)
+    YtT = np.ascontiguousarray(np.swapaxes(Yt, 2, 3))                  # (O, P, 3, nc)
+    _, xh, _, X = _tilt_monomials(model, drive, A, env)
+    a1, a2 = A[:, :, _VEL], (A @ A)[:, :, _VEL]
+    rc, ra = osc.response
+    vp, vc, vx = osc.v_entries
+    weight = np.where(osc.zero, 0.0, sigma2[osc.column])                 # phase-free apart
+    zg = np.nonzero(osc.zero)[0]
+    sp, sg, sf = osc.single
+    G = osc.column.size
+    cut_c, cut_e = osc.carried_cuts, osc.missing_cuts
+    C = np.zeros((cut_c[-1], nc), dtype=complex)
+    E = np.zeros((cut_e[-1], nc), dtype=complex)
+    Nr, Nm = rc.size, osc.rho.shape[0]
+    P = Yt.shape[1]
+    live_p = [np.nonzero(live)[0] for live in osc.w_live]       # the live (tone, monomial) pairs
+    live_r = [np.nonzero(live)[1] for live in osc.w_live]
+    inv = [1.0 / (1j * (nu[lp] + s * xh[lr])) for lp, lr, s in zip(live_p, live_r, (1, -1))]
+    a12 = np.concatenate([a1, a2], axis=2)                                # (O, nc, 6)
+    dP = np.zeros((O, nc, nc))
+    per, per_ll = np.zeros((O, n, nc)), np.zeros((O, n))
+    for o in range(O):
+        # carried: the responses, the random states' rho_m, the start rest
+        rho = osc.rho @ R[o]                                            # (Nm, nc)
+        C[cut_c[0]:cut_c[1]] = (J[o][:, rc] * ra).T
+        C[cut_c[1]:cut_c[2]] = rho[osc.rho_carried]
+        C[cut_c[2]:cut_c[3]] = osc.rest @ phi0[o].T
+        # missing: Y (its conjugate on -e_p) times the transients and rho_m; V
+        Ta = (transient[o][_ATT][:, rc] * ra).T                         # (Nr, 3)
+        np.matmul(Ta[None], YtT[o], out=E[cut_e[0]:cut_e[1]].reshape(P, Nr, nc))
+        np.matmul(Ta[None], np.conj(YtT[o]), out=E[cut_e[1]:cut_e[2]].reshape(P, Nr, nc))
+        np.matmul(np.ascontiguousarray(rho[:, _ATT])[None], YtT[o],
+                  out=E[cut_e[2]:cut_e[3]].reshape(P, Nm, nc))
+        E[cut_e[3]:cut_e[4]] = V[o][vp, :, vc] * vx[:, None]
+        # W: f_p x X^(+-) / (j mu)^q, Neumann sum in A
+        Xo = X[o] * np.exp(1j * xh * times[o])[:, None]
+        for i, Xs in enumerate((Xo, np.conj(Xo))):
+            cross = np.cross(f[o][live_p[i]], Xs[live_r[i]])                   # (L, 3)
+            iv = inv[i][:, None]
+            w = E[cut_e[4 + i]:cut_e[5 + i]]
+            np.matmul(np.concatenate([cross * iv**2, cross * iv**3], axis=1), a12[o].T, out=w)
+            w[:, _VEL] += cross * iv
+        Cg = np.zeros((G, nc), dtype=complex)
+        _group_sums(C, osc.carried_group, osc.carried_flip, Cg)
+        Z = Cg.copy()
+        _group_sums(E, osc.missing_group, osc.missing_flip, Z)
+        # sum over the other groups of 2 Re[Z P Z^H - C P C^H]
+        low = np.zeros((nc, nc))
+        _group_form(Z, Cg, weight, osc.column, low, per[o], per_ll[o])
+        dP[o] = 2 * (low + np.tril(low, -1).T)
+        per[o] *= 2
+        per_ll[o] *= 2
+        # the phase-free groups: D_0 = 2 Re E_0 against X_0 and itself
+        if zg.size:
+            D = 2 * (Z[zg] - Cg[zg]).real                               # (Gz, nc)
+            col = osc.column[zg]
+            px = p_x[o][:, col].T
+            wz = sigma2[col][:, None]
+            cross = D.T @ px
+            dP[o] += cross + cross.T + D.T @ (wz * D)
+            np.add.at(per[o], col, 2 * D * px + wz * D**2)
+            np.add.at(per_ll[o], col, D[:, 1] * px[:, 0] + D[:, 0] * px[:, 1]
+                      + wz[:, 0] * D[:, 1] * D[:, 0])
+        # Y_p X_0 against K_p = C_p + E_p on e_p: 2 Re(K v^T + v K^T), v = conj(Y_p) P_sx
+        if sg.size:
+            K = np.where(sf[:, None], np.conj(Z[sg]), Z[sg])
+            col = osc.column[sg]
+            v = np.einsum("sik,ks->si", np.conj(Y[o][sp]), p_x[o][:, col])
+            cross = K.T @ v
+            dP[o] += 2 * (cross + cross.T).real
+            np.add.at(per[o], col, 4 * (K * v).real)
+            np.add.at(per_ll[o], col, 2 * (K[:, 1] * v[:, 0] + K[:, 0] * v[:, 1]).real)
+    return dP, per, per_ll, Yt
+
+
+def random_state_terms(osc: OutputOscillations, Yt: np.ndarray, R: np.ndarray, n: int):
+    """The part of :func:`output_terms` quadratic in the random states'
+    responses, Y_p rho_m against itself (rho_m = sum_q p_q,m R_q on the tilt
+    rows), in closed form over the groups: with the operators Y~_a (Y_p and its
+    conjugate on the tilt columns) and Gamma_aa' = sum_g sigma^2 u_g,a u_g,a'^H,
+
+        dP = 2 Re sum_(a, a') Y~_a M_aa' Y~_a'^H,   M_aa' = sum_qq' Gamma_aa'qq' R_q R_q'^T,
+
+    a few small products per output (the terms that keep growing with the
+    random states' responses). Returns dP (O, n_c, n_c) and each layout
+    column's share of the core variances (O, n, n_c) and of cov(lat, lon) (O, n)."""
+    pa, pb, gamma, q_column = osc.random_pairs
+    O, nc = Yt.shape[0], Yt.shape[2]
+    dP, per, per_ll = np.zeros((O, nc, nc)), np.zeros((O, n, nc)), np.zeros((O, n))
+    if not pa.size:
+        return dP, per, per_ll
+    Ya = np.concatenate([Yt, np.conj(Yt)], axis=1)                     # (O, 2P, nc, 3)
+    B = pa.size
+    left = np.ascontiguousarray(Ya[:, pa])                              # (O, B, nc, 3)
+    right = np.conj(Ya[:, pb]).transpose(0, 2, 1, 3).reshape(O, nc, 3 * B)
+    Rt = R[:, :, _ATT]                                                  # (O, nq, 3)
+    for j in np.unique(q_column):
+        q = q_column == j
+        Rj = Rt[:, q]
+        M = np.swapaxes(Rj, 1, 2)[None] @ (gamma[:, q][:, :, q][:, None] @ Rj[None])  # (B, O, 3, 3)
+        A = (left @ np.swapaxes(M, 0, 1)).transpose(0, 2, 1, 3).reshape(O, nc, 3 * B)
+        part = 2 * (A @ np.swapaxes(right, 1, 2)).real
+        part = 0.5 * (part + np.swapaxes(part, 1, 2))
+        dP += part
+        per[:, j] = np.diagonal(part, axis1=1, axis2=2)
+        per_ll[:, j] = part[:, 1, 0]
+    return dP, per, per_ll
+
+
+def tilt_terms(Yt: np.ndarray, P00: np.ndarray) -> np.ndarray:
+    """sum_p 2 Re(Y_p P_00 Y_p^H) for Y_p on the tilt columns (O, P, n_c, 3)
+    and tilt covariances P00 (O, ..., 3, 3): (O, ..., n_c, n_c)."""
+    return 2 * np.einsum("opia,o...ab,opkb->o...ik", Yt, P00, np.conj(Yt)).real
+
+
+
+def _generic_drive(model):
+    """A drive at a point of no special attitude or specific force, where every
+    coupling that can reach the tilt rows does (for :func:`v_columns`)."""
+    from covins.models.blocks import Drive
+    from scipy.spatial.transform import Rotation
+
+    one = np.ones(1)
+    return Drive(time=0 * one, lat=0.6 * one, alt=1000 * one, ground_speed=100 * one,
+                 vel=np.array([[60.0, 80.0, -3.0]]), f_n=np.array([[0.7, -1.1, -9.6]]),
+                 c_sn=Rotation.from_euler("zyx", [0.7, 0.2, -0.3]).as_matrix()[None],
+                 f_s=np.array([[0.9, -1.3, -9.5]]), w_s=np.array([[1e-3, -2e-3, 3e-3]]))
+
+
+class OutputWindow:
+    """The propagator's side of the output-time oscillations: the state it
+    keeps at each record while the terms matter, and their covariance and
+    budget per batch of records (:func:`output_terms`, :func:`tilt_terms`).
+
+    Parameters
+    ----------
+    model, flight, terms
+        The random-phase model (with the core coupling), its flight and
+        :func:`covins.vibration.random_phase.random_phase_terms`.
+    entries : covins.vibration.start_value.StartEntries
+    tbar : ndarray (n_c, n)
+        The alignment maps' mean (P_sx of the initial core errors).
+    sources : tuple of Source
+        The budget's sources (None without a budget).
+    single : ndarray
+        The sources carried by the per-source kernel, in its order.
+    tol : float
+        The relative change of a core variance below which terms are left out.
+    """
+
+    #: Records in a row below the tolerance that end a stage.
+    RUN = 8
+
+    def __init__(self, model, flight, terms, entries, tbar, sources, single, tol):
+        self.model, self.flight, self.phase_terms = model, flight, terms
+        self.osc = output_oscillations(model, terms, entries.rest,
+                                       v_columns(model, _generic_drive(model)))
+        nc, n = model.n_core, model.layout.size
+        self.M = terms.n_columns
+        self.phi0 = np.eye(nc)
+        self.tbar = tbar
+        self.sigma2 = np.array([s.sigma0 ** 2 for s in model.layout.states])
+        self.randoms = self.osc.random_states
+        self.plain = np.setdiff1d(np.arange(nc, n), self.randoms)
+        self.snaps: dict = {}
+        self.responses = None
+        self.stage, self.run, self.tol = 1, 0, tol
+        self.single = single
+        # each layout column's budget source (-1: none), and the random states'
+        self.owner = None
+        if sources is not None:
+            self.owner = np.full(n, -1)
+            for i, src in enumerate(sources):
+                if src.kind == "initial":
+                    self.owner[src.index] = i
+                elif src.kind == "block":
+                    self.owner[src.index:src.index + src.size] = i
+            self.n_sources = len(sources)
+            self.blocks = [i for i, src in enumerate(sources) if src.kind == "block"]
+
+    def advance_to(self, phi_a, a: int, b: int):
+        """Phi(t, 0) over the chunk's local steps a..b-1."""
+        for k in range(a, b):
+            self.phi0 = phi_a[k] @ self.phi0
+
+    def snapshot(self, r: int, p_cc, p_cs, p_ss, src, block_state, compiled: bool):
+        """The recursion's state after record r (and each source's core covariance)."""
+        from covins.covariance._recursion import source_core_covariances
+
+        own = None
+        if src is not None and self.owner is not None:
+            nc = p_cc.shape[0]
+            own = np.zeros((self.n_sources, nc, nc))
+            own[self.single] = source_core_covariances(src, compiled)
+            for i, state in zip(self.blocks, block_state):
+                own[i] = state[0]
+        self.snaps[r] = (p_cc.copy(), p_cs.copy(), p_ss.copy(), self.phi0.copy(), own)
+
+    def terms(self, times, batch, total):
+        """The terms at the records ``batch`` (output ``times``; ``total`` (B, n_c)
+        the core variances there without them): dP (B, n_c, n_c), each source's
+        share of the core variances (B, S, n_c) and of cov(lat, lon) (B, S)
+        (no sources without a budget).
+
+        Record by record, in ``stage`` 1 every term; once ``RUN`` records in a
+        row leave out less than ``tol`` of every core variance with only the
+        terms that keep growing with the random states
+        (:func:`random_state_terms`, :func:`tilt_terms`), stage 2 takes only
+        those; once they are below it for as many records, none (stage 3:
+        done). The decision is per record in time order, so it does not
+        depend on how the records fall into batches or chunks."""
+        from covins.vibration.random_phase import responses_at_records
+
+        nc, M, n = self.model.n_core, self.M, self.sigma2.size
+        rows = np.array(list(batch))
+        snaps = [self.snaps.pop(r) for r in batch]
+        p_cc, p_cs, p_ss, phi0 = (np.array([s[i] for s in snaps]) for i in range(4))
+        q = self.randoms - nc
+        var = p_ss[:, q]
+        R = np.swapaxes(p_cs[:, :, q], 1, 2) / np.where(var > 0, var, np.inf)[..., None]
+        # the part that keeps growing with the random states, in closed form,
+        # and Y_p P_00 Y_p^H (P_00: X_0's covariance, without the random states')
+        drive = self.model.drive(self.flight.sample(times))
+        A = core_dynamics(drive, self.model.earth, self.model.baro)
+        Yt = np.ascontiguousarray(_tone_parts(self.model, drive, A, self.model.vibration_random)
+                                  [2][..., _ATT])
+        kept, per_k, ll_k = random_state_terms(self.osc, Yt, R, n)
+        tilt = tilt_terms(Yt, (p_cc - np.einsum("bqi,bq,bqk->bik", R, var, R))[:, _ATT, _ATT])
+        kept = kept + tilt
+        full, per_f, ll_f = kept, per_k, ll_k
+        if self.stage == 1:                    # and every other term
+            y, transient = responses_at_records(*self.responses[:1], self.phase_terms,
+                                                self.responses[1], rows)
+            J = y + transient
+            J, tr = J[:, :, :M] + 1j * J[:, :, M:], transient[:, :, :M] + 1j * transient[:, :, M:]
+            p_x = np.zeros((rows.size, nc, n))
+            p_x[:, :, self.plain] = p_cs[:, :, self.plain - nc]
+            p_x[:, :, :nc] = phi0 @ self.tbar[:, :nc] * self.sigma2[:nc]
+            full, per_f, ll_f, _ = output_terms(self.osc, self.model, self.flight, times, J, tr,
+                                                p_x, R, self.sigma2, phi0)
+            full = full + tilt
+        take = np.zeros(rows.size, dtype=int)  # 1: every term, 2: the growing ones, 0: none
+        for b in range(rows.size):
+            take[b] = self.stage if self.stage < 3 else 0
+            limit = self.tol * np.abs(total[b])
+            left = full[b] - kept[b] if self.stage == 1 else kept[b]
+            self.run = self.run + 1 if np.all(np.abs(np.diagonal(left)) <= limit) else 0
+            if self.stage < 3 and self.run == self.RUN:
+                self.stage, self.run = self.stage + 1, 0
+        one, two = take == 1, take == 2
+        dP = np.where(one[:, None, None], full, 0.0) + np.where(two[:, None, None], kept, 0.0)
+        if self.owner is None or snaps[0][4] is None:
+            return dP, np.zeros((rows.size, 0, nc)), np.zeros((rows.size, 0))
+        per = np.where(one[:, None, None], per_f, 0.0) + np.where(two[:, None, None], per_k, 0.0)
+        per_ll = np.where(one[:, None], ll_f, 0.0) + np.where(two[:, None], ll_k, 0.0)
+        S = self.n_sources
+        onehot = np.zeros((S, n))
+        has = self.owner >= 0
+        onehot[self.owner[has], np.nonzero(has)[0]] = 1.0
+        diag = np.einsum("sn,bni->bsi", onehot, per)
+        latlon = per_ll @ onehot.T
+        own = np.array([s[4] for s in snaps])                            # (B, S, nc, nc)
+        for k, src in enumerate(self.owner[self.randoms]):               # their sources
+            if src >= 0:
+                own[:, src] -= np.einsum("bi,b,bk->bik", R[:, k], var[:, k], R[:, k])
+        tilt = tilt_terms(Yt, own[:, :, _ATT, _ATT]) * (one | two)[:, None, None, None]
+        diag += np.diagonal(tilt, axis1=2, axis2=3)
+        latlon += tilt[:, :, 1, 0]
+        return dP, diag, latlon

@@ -1,0 +1,131 @@
+"""The oscillations at the output times under random phases
+(covins.vibration.output_oscillations).
+
+References: the brute bookkeeping of tests/_output_oscillations.py (every
+term written out per phase monomial, one output at a time, from the state
+read out of the recursion after every step), a direct group-by-group sum of
+the random states' terms for their closed form, and the propagator with
+every term at every output for the tolerance that stops them. Against the
+exact phase average of fixed-phase runs: tests/test_vibration_sculling.py.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import covins.covariance.propagate as propagate_module
+from covins.covariance.propagate import _live_blocks, propagate
+from covins.study import load_study
+from covins.vibration import with_vibration
+from covins.vibration import output_oscillations as oo
+from covins.vibration.random_phase import random_phase_terms
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_vibration_bruteforce import one_tone_environment, turn_case  # noqa: E402
+from test_vibration_sculling import _bare  # noqa: E402
+
+
+def _one_tone_case(case: str):
+    if case == "rest":
+        study = load_study("vibration-15min")
+        base, flight, kw = _bare(study.model), study.flight, {}
+    else:
+        _, model, flight = turn_case(False)
+        base, kw = _bare(model), {"max_angle": 0.01}
+    env = dataclasses.replace(one_tone_environment(), phase=None)
+    return _live_blocks(with_vibration(base, env, "uniform")), flight, kw
+
+
+def _with_tolerance(monkeypatch, tol):
+    monkeypatch.setattr(propagate_module, "OUTPUT_TERMS_TOL", tol)
+
+
+@pytest.mark.parametrize("case", ["rest", "turn"])
+def test_output_terms_equal_the_brute_bookkeeping(case, monkeypatch):
+    """One tone per axis at rest and in the turn to 180: what the propagator
+    adds at the outputs (every term at every output: tolerance 0) equals the
+    brute bookkeeping of the same terms from the same carried state
+    (tests/_output_oscillations.py) on every core variance at 1, 2, 5 and
+    20 s to 1e-12 of the variance (measured 5e-16 at rest, 2.5e-16 in the
+    turn; the terms themselves are up to 0.7 of the vertical velocity's
+    variance at rest after 2 s and 1e-3 in the turn after 1 s)."""
+    from _output_oscillations import with_output_oscillations
+
+    model, flight, kw = _one_tone_case(case)
+    times = np.array([1.0, 2.0, 5.0, 20.0])
+    want = with_output_oscillations(model, flight, times, terms_only=True, **kw)
+    every = np.arange(1.0, times.max() + 0.5)
+    rows = (times - 1).astype(int)
+    _with_tolerance(monkeypatch, 0.0)
+    full = propagate(model, flight, every, chunk=1, max_step=1.0, budget=False, **kw).core_cov
+    _with_tolerance(monkeypatch, None)
+    bare = propagate(model, flight, every, chunk=1, max_step=1.0, budget=False, **kw).core_cov
+    got, P = (full - bare)[rows], np.diagonal(full[rows], axis1=1, axis2=2)
+    assert np.max(np.abs(np.diagonal(want, axis1=1, axis2=2)) / P) > 1e-4   # they matter
+    gap = np.abs(np.diagonal(got - want, axis1=1, axis2=2)) / P
+    assert np.max(gap) < 1e-12, gap
+
+
+def test_random_state_closed_form_equals_its_group_sum():
+    """The part quadratic in the random states' responses
+    (random_state_terms: 2 Re sum_(a, a') Y~_a M_aa' Y~_a'^H with the
+    precomputed Gamma) equals the same terms summed group by group,
+    sum_g 2 sigma_g^2 Re(Z_g Z_g^H) with Z_g the sum of the group's entries
+    Y_p rho_m (each pair +-n once, conjugated where the entry is its pair's
+    second), for the C-130A's nine tones and random Y and R, to 1e-13
+    (measured 4e-15)."""
+    study = load_study("vibration-15min")
+    model = _live_blocks(study.model)
+    terms = random_phase_terms(model)
+    osc = oo.output_oscillations(model, terms, (), oo.v_columns(model, oo._generic_drive(model)))
+    rng = np.random.default_rng(5)
+    P, nc = osc.monomial.shape[1], model.n_core
+    Yt = rng.normal(size=(2, P, nc, 3)) + 1j * rng.normal(size=(2, P, nc, 3))
+    R = rng.normal(size=(2, osc.random_states.size, nc))
+    n = model.layout.size
+    got, per, _ = oo.random_state_terms(osc, Yt, R, n)
+    lo, hi = osc.missing_cuts[2], osc.missing_cuts[3]
+    group, flip = osc.missing_group[lo:hi], osc.missing_flip[lo:hi]
+    Nm = osc.rho.shape[0]
+    sigma2 = np.array([s.sigma0 ** 2 for s in model.layout.states])
+    for o in range(2):
+        rho = osc.rho @ R[o]                                           # (Nm, nc)
+        Z = np.zeros((osc.column.size, nc), dtype=complex)
+        for p in range(P):
+            for m in range(Nm):
+                e = p * Nm + m
+                v = Yt[o, p] @ rho[m, 6:9]
+                Z[group[e]] += np.conj(v) if flip[e] else v
+        w = sigma2[osc.column][:, None]
+        want = 2 * (Z.T @ np.conj(w * Z)).real
+        assert np.max(np.abs(got[o] - want)) < 1e-13 * np.max(np.abs(want))
+        np.testing.assert_allclose(per[o].sum(axis=0), np.diagonal(want), rtol=1e-13)
+
+
+def test_the_tolerance_leaves_out_less_than_it_states(monkeypatch):
+    """vibration-15min (the C-130A's nine tones at rest from zero errors, the
+    slowest case: only vibration moves the errors): with the default
+    tolerance (1e-6 of every core variance) against every term at every
+    output, every core variance over the first 150 s agrees within 1e-6
+    (measured 6.9e-7, the vertical velocity after 93 s, where the second
+    stage ends: the terms are formed in full over the first 16-24 s and
+    their growing part until 88-96 s). A chunk of 7 steps gives the same to
+    1e-12 (the window decides record by record)."""
+    study = load_study("vibration-15min")
+    times = np.arange(0.0, 151.0)
+    kw = dict(max_step=study.max_step, max_angle=study.max_angle, budget=False)
+    default = propagate(study.model, study.flight, times, **kw).core_cov
+    short = propagate(study.model, study.flight, times, chunk=7, **kw).core_cov
+    _with_tolerance(monkeypatch, 0.0)
+    every = propagate(study.model, study.flight, times, **kw).core_cov
+    d, e = np.diagonal(default, axis1=1, axis2=2)[1:], np.diagonal(every, axis1=1, axis2=2)[1:]
+    gap = np.abs(d - e) / np.where(e > 0, e, 1)
+    assert np.max(gap) < 1e-6, np.max(gap)
+    assert np.max(gap) > 1e-8                                  # something was left out
+    s = np.diagonal(short, axis1=1, axis2=2)[1:]
+    assert np.max(np.abs(s - d) / np.where(d > 0, d, 1)) < 1e-12
