@@ -23,6 +23,13 @@ kinks), and no step longer than ``max_step`` nor sweeping more than
 each step, so P stays symmetric to rounding; it stays positive semidefinite
 because each step adds Phi P Phi' (congruence) and Qd (a Gram integral,
 positive semidefinite by construction).
+
+Random-phase vibration adds, beside the recursion, the unit responses'
+oscillatory terms (:mod:`covins.vibration.random_phase`), the slow state's
+start value (:mod:`covins.vibration.start_value`) and, at the first records,
+the oscillations at the output times (:mod:`covins.vibration.output_oscillations`:
+there the recursion runs record by record, so that its state at each is at
+hand, until those terms fall below ``OUTPUT_TERMS_TOL``).
 """
 
 from __future__ import annotations

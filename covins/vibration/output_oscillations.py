@@ -56,8 +56,8 @@ import numpy as np
 from scipy import sparse
 
 from covins.models.core import core_dynamics
-from covins.vibration.start_value import (_keys, _groups, _random_states, _response_monomials,
-                                          _tilt_monomials, _tone_parts)
+from covins.vibration.start_value import (_groups, _keys, _random_states, _response_monomials,
+                                          _tilt_monomials, _tilt_spec, _tone_parts)
 
 try:  # numba compiles the group sums; without it a numpy form runs
     from numba import njit
@@ -92,6 +92,8 @@ class OutputOscillations:
         (tone p, column of V, coefficient) of each V entry.
     v_columns : ndarray
         The columns of V the structure has (rebuilt if another appears).
+    tilt : tuple
+        The tilt oscillation's monomials (:func:`covins.vibration.start_value._tilt_spec`).
     w_live : ndarray (2, P, R) bool
         The W entries (mu != 0) per sign, tone and tilt monomial.
     rest : ndarray (N_r, n_c) complex
@@ -121,6 +123,7 @@ class OutputOscillations:
     rho_carried: np.ndarray
     v_entries: tuple
     v_columns: np.ndarray
+    tilt: tuple
     w_live: np.ndarray
     rest: np.ndarray
     carried_flip: np.ndarray
@@ -172,7 +175,8 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
             for p in range(P):
                 vp.append(p), vc.append(c), vx.append(1.0)
                 v_e.append(eye[p]), v_j.append(nc + c)
-    xe, xh, xc, _ = _tilt_monomials(model, _probe_drive(model), np.zeros((1, nc, nc)), env)
+    tilt = _tilt_spec(model, env)
+    xe, xh, xc = tilt[:3]
     nu = 2 * np.pi * np.asarray(env.frequency, dtype=float)
     nu_p = np.tile(nu, 3)
     w_live = np.stack([np.abs(nu_p[:, None] + s * xh[None, :]) > 1e-9 * nu.max()
@@ -224,7 +228,7 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     return OutputOscillations((rc, ra), rho, np.array(list(randoms), dtype=np.int64),
                               rho_carried, (np.array(vp, np.int64), np.array(vc, np.int64),
                                             np.array(vx, complex)),
-                              np.asarray(sorted(v_columns), dtype=np.int64), w_live,
+                              np.asarray(sorted(v_columns), dtype=np.int64), tilt, w_live,
                               rx, flip[:nC], flip[nC:], group[:nC].copy(), group[nC:].copy(),
                               carried_cuts, missing_cuts,
                               gexp, cols[first], zero, (single_p, single_g, single_flip),
@@ -286,16 +290,6 @@ _group_form = (njit(cache=True, nogil=True)(_group_form_loop) if njit is not Non
                else _group_form_numpy)
 
 
-def _probe_drive(model):
-    """A drive at one point: the monomials of the tilt oscillation do not
-    depend on it (only their coefficients)."""
-    from covins.models.blocks import Drive
-
-    z, z3 = np.zeros(1), np.zeros((1, 3))
-    return Drive(time=z, lat=z, alt=z, ground_speed=z, vel=z3, f_n=z3,
-                 c_sn=np.eye(3)[None].copy(), f_s=z3, w_s=z3)
-
-
 def v_columns(model, drive) -> np.ndarray:
     """The sensor columns (into s) whose coupling reaches the tilt rows at
     the points of ``drive``: those V has entries on."""
@@ -341,7 +335,7 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
     f, nu, Y, V = _tone_parts(model, drive, A, env)
     Yt = np.ascontiguousarray(Y[..., _ATT])                            # (O, P, nc, 3)
     YtT = np.ascontiguousarray(np.swapaxes(Yt, 2, 3))                  # (O, P, 3, nc)
-    _, xh, _, X = _tilt_monomials(model, drive, A, env)
+    _, xh, _, X = _tilt_monomials(model, drive, A, env, osc.tilt)
     a1, a2 = A[:, :, _VEL], (A @ A)[:, :, _VEL]
     rc, ra = osc.response
     vp, vc, vx = osc.v_entries
@@ -450,9 +444,15 @@ def random_state_terms(osc: OutputOscillations, Yt: np.ndarray, R: np.ndarray, n
 
 def tilt_terms(Yt: np.ndarray, P00: np.ndarray) -> np.ndarray:
     """sum_p 2 Re(Y_p P_00 Y_p^H) for Y_p on the tilt columns (O, P, n_c, 3)
-    and tilt covariances P00 (O, ..., 3, 3): (O, ..., n_c, n_c)."""
-    return 2 * np.einsum("opia,o...ab,opkb->o...ik", Yt, P00, np.conj(Yt)).real
-
+    and tilt covariances P00 (O, 3, 3) or (O, S, 3, 3): (O, [S,] n_c, n_c)."""
+    O, P, nc, _ = Yt.shape
+    many = P00.ndim == 4
+    P00 = P00 if many else P00[:, None]
+    left = (Yt.reshape(O, 1, P * nc, 3) @ P00).reshape(O, -1, P, nc, 3)      # Y_p P_00
+    left = left.transpose(0, 1, 3, 2, 4).reshape(O, -1, nc, 3 * P)
+    right = np.conj(Yt).transpose(0, 2, 1, 3).reshape(O, 1, nc, 3 * P)
+    out = 2 * (left @ np.swapaxes(right, 2, 3)).real
+    return out if many else out[:, 0]
 
 
 def _generic_drive(model):

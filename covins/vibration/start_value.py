@@ -153,13 +153,32 @@ def _tone_parts(model, drive, A, env):
     return f, h, Y, V
 
 
-def _tilt_monomials(model, drive, A, env):
+def _tilt_monomials(model, drive, A, env, spec=None):
     """The tilt oscillation X_l = L^{-1} B_l of the vibrated blocks, monomial by
     monomial (:func:`covins.vibration.oscillatory._tilt_terms`: two Neumann
     terms), at the N points of ``drive``: (exponents (R, P), angular frequency
     (R,), layout column (R,), X (N, R, 3)), X e^{j m.alpha} the oscillation of
-    that column there. The monomials do not depend on the point (u = C_s^n
-    times a unit column is zero only where that column is)."""
+    that column there. The monomials do not depend on the point
+    (:func:`_tilt_spec`, which ``spec`` may hold already)."""
+    exps, harm, cols, v, row0, amp, fcomp = _tilt_spec(model, env) if spec is None else spec
+    # the force direction u = C_s^n v on rows row0.. (gyro: the tilt rows),
+    # amplitude a (times a static force component for the g^2 singles)
+    u = np.einsum("nij,rj->nri", drive.c_sn, v)                           # (N, R, 3)
+    At = A[:, _ATT]
+    Au = np.where((row0 == 6)[None, :, None], u @ np.swapaxes(At[:, :, 6:9], 1, 2),
+                  u @ np.swapaxes(At[:, :, 3:6], 1, 2))
+    jn = 1j * harm[None, :, None]
+    x = Au / jn + np.where((row0 == 6)[None, :, None], u, 0.0)
+    a = np.where(fcomp >= 0, drive.f_s[:, np.maximum(fcomp, 0)], 1.0) * amp     # (N, R)
+    return exps, harm, cols, a[..., None] * x / jn
+
+
+def _tilt_spec(model, env):
+    """The monomials of :func:`_tilt_monomials` and how each is formed:
+    (exponents (R, P), angular frequency (R,), layout column (R,), the force
+    direction in the sensor frame v (R, 3), its rows (R,: 6 the tilts, 3 the
+    velocities), amplitude (R,), the static force component it takes (R,:
+    -1 none))."""
     from covins.models.blocks import unit_force_columns
     from covins.vibration.oscillatory import _vibrated_blocks
     from covins.vibration.rectification import PAIRS
@@ -169,54 +188,49 @@ def _tilt_monomials(model, drive, A, env):
     P = 3 * K
     tol = 1e-9 * nu.max()
     layout = model.layout
-    c_sn, fbar, At = drive.c_sn, drive.f_s, A[:, _ATT]
     amp = env.amplitude
-    exps, harm, cols, X = [], [], [], []
+    rows: list = []
 
-    def add(m, w, col, u, row0, a):
-        """a u on rows row0.. at angular frequency w: its tilt oscillation."""
-        jn = 1j * w
-        x = (At[:, :, row0:row0 + 3] @ u[..., None])[..., 0] / jn
-        if row0 == 6:
-            x = x + u
-        exps.append(m)
-        harm.append(w)
-        cols.append(col)
-        X.append(np.asarray(a)[..., None] * x / jn)
+    def add(m, w, col, v, row0, a, fcomp=-1):
+        rows.append((m, w, col, v, row0, a, fcomp))
 
     for block in _vibrated_blocks(model):
         first = layout[block.name].start
         if block.type.name == "gyro_g2":
             for i in range(3):
                 a, b = PAIRS[i]
-                u = -c_sn[:, :, i]
+                v = -np.eye(3)[i]
                 for l in range(K):
                     # fbar_a v~_b + v~_a fbar_b
-                    add(_unit(P, b * K + l), nu[l], first + i, u, 6, fbar[:, a] * amp[b, l] / 2)
-                    add(_unit(P, a * K + l), nu[l], first + i, u, 6, fbar[:, b] * amp[a, l] / 2)
+                    add(_unit(P, b * K + l), nu[l], first + i, v, 6, amp[b, l] / 2, a)
+                    add(_unit(P, a * K + l), nu[l], first + i, v, 6, amp[a, l] / 2, b)
                     for m in range(K):
                         pr = amp[a, l] * amp[b, m] / 4
                         add(_unit(P, a * K + l) + _unit(P, b * K + m), nu[l] + nu[m],
-                            first + i, u, 6, pr)
+                            first + i, v, 6, pr)
                         d = nu[l] - nu[m]
                         if d > tol:
-                            add(_unit(P, a * K + l) - _unit(P, b * K + m), d, first + i, u, 6, pr)
+                            add(_unit(P, a * K + l) - _unit(P, b * K + m), d, first + i, v, 6, pr)
                         elif d < -tol:
-                            add(_unit(P, b * K + m) - _unit(P, a * K + l), -d, first + i, u, 6, pr)
+                            add(_unit(P, b * K + m) - _unit(P, a * K + l), -d, first + i, v, 6, pr)
         else:
             unit = unit_force_columns(block.type)                      # (3 axes, 3, nb)
             row0, sign = (6, -1.0) if block.type.target == "gyro" else (3, 1.0)
             for ax in range(3):
                 for j in range(unit.shape[2]):
-                    u = sign * c_sn @ unit[ax, :, j]
                     if not np.any(unit[ax, :, j]):
                         continue
                     for l in range(K):
-                        add(_unit(P, ax * K + l), nu[l], first + j, u, row0, amp[ax, l] / 2)
-    if not exps:
-        return (np.zeros((0, P), dtype=np.int8), np.zeros(0),
-                np.zeros(0, dtype=np.int64), np.zeros((A.shape[0], 0, 3), dtype=complex))
-    return np.array(exps), np.array(harm), np.array(cols), np.stack(X, axis=1)
+                        add(_unit(P, ax * K + l), nu[l], first + j, sign * unit[ax, :, j], row0,
+                            amp[ax, l] / 2)
+    if not rows:
+        return (np.zeros((0, P), dtype=np.int8), np.zeros(0), np.zeros(0, dtype=np.int64),
+                np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros(0),
+                np.zeros(0, dtype=np.int64))
+    m, w, col, v, row0, a, fcomp = zip(*rows)
+    return (np.array(m), np.array(w), np.array(col, dtype=np.int64), np.array(v),
+            np.array(row0, dtype=np.int64), np.array(a, dtype=float),
+            np.array(fcomp, dtype=np.int64))
 
 
 def _pair_monomials(env, a: int, b: int, K: int) -> dict[float, list[tuple[np.ndarray, float]]]:
