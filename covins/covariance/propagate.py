@@ -54,8 +54,6 @@ __all__ = ["CovarianceResult", "propagate", "internal_grid", "OUTPUT_TERMS_TOL"]
 #: this relative amount (1e-6: 5e-7 of a sigma); they do not accumulate, and fall off as the
 #: errors grow. None leaves them out.
 OUTPUT_TERMS_TOL = 1e-6
-#: Records per batch of those terms.
-_OUTPUT_BATCH = 8
 
 
 @dataclass(frozen=True)
@@ -438,7 +436,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             done, at = 0, 0                               # records and steps done
             while window is not None and done < sel.size:
                 # random phases: the oscillations at the outputs while they matter
-                batch = range(done, min(sel.size, done + _OUTPUT_BATCH))
+                batch = range(done, min(sel.size, done + window.batch))
                 for r in batch:
                     window.advance_to(ops.phi_a, at, local[r] + 1)
                     run(at, local[r] + 1, r, r + 1)
