@@ -91,7 +91,7 @@ class OutputOscillations:
     v_entries : tuple
         (tone p, column of V, coefficient) of each V entry.
     v_columns : ndarray
-        The columns of V the structure has (rebuilt if another appears).
+        The columns of V the structure has (those a generic point reaches).
     tilt : tuple
         The tilt oscillation's monomials (:func:`covins.vibration.start_value._tilt_spec`).
     w_live : ndarray (2, P, R) bool
@@ -149,7 +149,7 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     K = np.asarray(env.frequency).size
     P, nc = 3 * K, model.n_core
     eye = np.eye(P, dtype=np.int8)
-    rc, rm, ra, rs = _response_monomials(model, terms)
+    rc, rm, ra, rs = _response_monomials(model, terms)       # column, monomial, amplitude, state
     randoms = _random_states(model)
     rows: dict = {}
     pcs = []
@@ -201,29 +201,15 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     nC = sum(len(c) for c in carried_j)
     carried_cuts = tuple(np.cumsum([0] + [len(c) for c in carried_j]).tolist())
     missing_cuts = tuple(np.cumsum([0] + [len(c) for c in missing_j]).tolist())
-    G = first.size
-
     gexp = exps[first] * np.where(flip[first], -1, 1).astype(np.int8)[:, None]   # canonical
     zero = ~np.any(gexp != 0, axis=1)
     nz = np.count_nonzero(gexp, axis=1)
     single_g = np.nonzero((nz == 1) & (np.abs(gexp).sum(axis=1) == 1))[0]
     single_p = np.argmax(np.abs(gexp[single_g]), axis=1)
     single_flip = gexp[single_g, single_p] < 0          # stored as -e_p: conjugate
-    # Y_p rho_m (the missing part's third piece) against itself: Gamma =
-    # sum_g sigma_g^2 u_g u_g^H, u_g[a, q] the coefficients of Y_a R_q in group g
-    lo, hi = nC + missing_cuts[2], nC + missing_cuts[3]
-    Nm, nq = rho.shape
-    e2_flip = flip[lo:hi]
-    m_of = np.tile(np.arange(Nm), P)
-    a_of = np.repeat(np.arange(P), Nm) + P * e2_flip
-    coef = np.where(e2_flip[:, None], np.conj(rho[m_of]), rho[m_of])
+    lo, hi = nC + missing_cuts[2], nC + missing_cuts[3]                  # the Y_p rho_m
     sigma2 = np.array([st.sigma0 ** 2 for st in model.layout.states])
-    U = sparse.csr_matrix((coef.ravel(), (np.repeat(group[lo:hi], nq),
-                                          (a_of[:, None] * nq + np.arange(nq)).ravel())),
-                          shape=(G, 2 * P * nq))
-    gamma = (U.conj().T @ sparse.diags(sigma2[cols[first]]) @ U).toarray()
-    gamma = gamma.reshape(2 * P, nq, 2 * P, nq).transpose(0, 2, 1, 3)
-    pa, pb = np.nonzero(np.any(gamma != 0, axis=(2, 3)))
+    pa, pb, gamma = _random_pairs(rho, group[lo:hi], flip[lo:hi], sigma2[cols[first]], P)
     q_column = np.array([j for j, _ in randoms.values()], dtype=np.int64)
     return OutputOscillations((rc, ra), rho, np.array(list(randoms), dtype=np.int64),
                               rho_carried, (np.array(vp, np.int64), np.array(vc, np.int64),
@@ -232,7 +218,26 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
                               rx, flip[:nC], flip[nC:], group[:nC].copy(), group[nC:].copy(),
                               carried_cuts, missing_cuts,
                               gexp, cols[first], zero, (single_p, single_g, single_flip),
-                              (pa, pb, np.conj(gamma[pa, pb]), q_column))
+                              (pa, pb, gamma, q_column))
+
+
+def _random_pairs(rho, group, flip, weight, P):
+    """Gamma for :func:`random_state_terms`: the entries Y_p rho_m (p-major, m
+    over the random states' rows) in their groups, with u_g[a, q] the
+    coefficient of Y~_a R_q in group g (a = p, or P + p where the entry is
+    conjugated), Gamma_aa'qq' = sum_g w_g u_g[a, q] conj(u_g[a', q']).
+    Returns the nonzero operator pairs (a, a') and their blocks (B, n_q, n_q)."""
+    Nm, nq = rho.shape
+    m_of = np.tile(np.arange(Nm), P)
+    a_of = np.repeat(np.arange(P), Nm) + P * flip
+    coef = np.where(flip[:, None], np.conj(rho[m_of]), rho[m_of])
+    U = sparse.csr_matrix((coef.ravel(), (np.repeat(group, nq),
+                                          (a_of[:, None] * nq + np.arange(nq)).ravel())),
+                          shape=(weight.size, 2 * P * nq))
+    gram = (U.T @ sparse.diags(weight) @ U.conj()).toarray()           # sum_g w u u^H
+    gram = gram.reshape(2 * P, nq, 2 * P, nq).transpose(0, 2, 1, 3)
+    pa, pb = np.nonzero(np.any(gram != 0, axis=(2, 3)))
+    return pa, pb, gram[pa, pb]
 
 
 def _group_sums_loop(values, group, flip, out):
@@ -333,6 +338,8 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
     drive = model.drive(flight.sample(times))
     A = core_dynamics(drive, model.earth, model.baro)
     f, nu, Y, V = _tone_parts(model, drive, A, env)
+    if np.any(np.delete(V, osc.v_columns, axis=3) != 0):
+        raise RuntimeError("V reaches a column the output-time structure left out")
     Yt = np.ascontiguousarray(Y[..., _ATT])                            # (O, P, nc, 3)
     YtT = np.ascontiguousarray(np.swapaxes(Yt, 2, 3))                  # (O, P, 3, nc)
     _, xh, _, X = _tilt_monomials(model, drive, A, env, osc.tilt)
