@@ -436,7 +436,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             done, at = 0, 0                               # records and steps done
             while window is not None and done < sel.size:
                 # random phases: the oscillations at the outputs while they matter
-                batch = range(done, min(sel.size, done + window.batch))
+                batch = range(done, min(sel.size, done + window.BATCH))
                 for r in batch:
                     window.advance_to(ops.phi_a, at, local[r] + 1)
                     run(at, local[r] + 1, r, r + 1)

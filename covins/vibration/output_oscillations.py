@@ -498,12 +498,8 @@ class OutputWindow:
 
     #: Records in a row below the tolerance that end a stage.
     RUN = 8
-
-    @property
-    def batch(self) -> int:
-        """Records formed at once: a few while every term is formed, more
-        for the growing part alone (the decision is per record either way)."""
-        return 8 if self.stage == 1 else 32
+    #: Records formed at once (the decision is per record either way).
+    BATCH = 8
 
     def __init__(self, model, flight, terms, entries, tbar, sources, single, tol):
         self.model, self.flight, self.phase_terms = model, flight, terms
