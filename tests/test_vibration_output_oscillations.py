@@ -71,6 +71,29 @@ def test_output_terms_equal_the_brute_bookkeeping(case, monkeypatch):
     assert np.max(gap) < 1e-12, gap
 
 
+@pytest.mark.slow
+def test_output_terms_equal_the_brute_bookkeeping_for_nine_tones(monkeypatch):
+    """The same with the C-130A's nine tones at rest (vibration-15min: 94,000
+    entries in 36,000 groups, where monomials of different tones collide) at
+    1, 2, 5 and 20 s, to 1e-12 of each variance (measured 2.4e-15; the
+    terms are up to 0.36 of the vertical velocity's variance)."""
+    from _output_oscillations import with_output_oscillations
+
+    study = load_study("vibration-15min")
+    model, flight = _live_blocks(study.model), study.flight
+    times = np.array([1.0, 2.0, 5.0, 20.0])
+    want = with_output_oscillations(model, flight, times, terms_only=True)
+    every = np.arange(1.0, times.max() + 0.5)
+    rows = (times - 1).astype(int)
+    _with_tolerance(monkeypatch, 0.0)
+    full = propagate(model, flight, every, chunk=1, max_step=1.0, budget=False).core_cov
+    _with_tolerance(monkeypatch, None)
+    bare = propagate(model, flight, every, chunk=1, max_step=1.0, budget=False).core_cov
+    got, P = (full - bare)[rows], np.diagonal(full[rows], axis1=1, axis2=2)
+    gap = np.abs(np.diagonal(got - want, axis1=1, axis2=2)) / P
+    assert np.max(gap) < 1e-12, gap
+
+
 def test_random_state_closed_form_equals_its_group_sum():
     """The part quadratic in the random states' responses
     (random_state_terms: 2 Re sum_(a, a') Y~_a M_aa' Y~_a'^H with the
