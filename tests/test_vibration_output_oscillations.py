@@ -152,3 +152,20 @@ def test_the_tolerance_leaves_out_less_than_it_states(monkeypatch):
     assert np.max(gap) > 1e-8                                  # something was left out
     s = np.diagonal(short, axis1=1, axis2=2)[1:]
     assert np.max(np.abs(s - d) / np.where(d > 0, d, 1)) < 1e-12
+
+
+def test_every_source_of_the_full_model_with_vibration_adds_up():
+    """c130a-total with the C-130A's vibration (uniform phases): every
+    SIGN-III source, the asymmetric gyro scale factors among them (each acts
+    on one sign of the rate: the structure must hold both), the ground
+    alignment's initial errors; the output-time terms split over the sources
+    so that the budget adds up to the total within 1e-12 over the first
+    40 s (measured 5e-14)."""
+    study = load_study("c130a-total", ['vibration.model="c130a"'])
+    result = propagate(study.model, study.flight, np.arange(0.0, 41.0),
+                       max_step=study.max_step, max_angle=study.max_angle)
+    total = np.diagonal(result.core_cov, axis1=1, axis2=2)[1:]
+    parts = result.source_core_var.sum(axis=1)[1:]
+    assert np.max(np.abs(parts / total - 1)) < 1e-12
+    latlon = result.source_latlon.sum(axis=1)[1:] - result.core_cov[1:, 1, 0]
+    assert np.max(np.abs(latlon) / np.sqrt(total[:, 0] * total[:, 1])) < 1e-12

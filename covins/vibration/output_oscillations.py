@@ -463,16 +463,20 @@ def tilt_terms(Yt: np.ndarray, P00: np.ndarray) -> np.ndarray:
 
 
 def _generic_drive(model):
-    """A drive at a point of no special attitude or specific force, where every
-    coupling that can reach the tilt rows does (for :func:`v_columns`)."""
+    """A drive at two points of no special attitude, rate or specific force,
+    the second with the rates and forces reversed, where every coupling that
+    can reach the tilt rows does (for :func:`v_columns`; the asymmetric
+    scale factors act on one sign of the rate each)."""
     from covins.models.blocks import Drive
     from scipy.spatial.transform import Rotation
 
-    one = np.ones(1)
+    one = np.ones(2)
+    sign = np.array([[1.0], [-1.0]])
     return Drive(time=0 * one, lat=0.6 * one, alt=1000 * one, ground_speed=100 * one,
-                 vel=np.array([[60.0, 80.0, -3.0]]), f_n=np.array([[0.7, -1.1, -9.6]]),
-                 c_sn=Rotation.from_euler("zyx", [0.7, 0.2, -0.3]).as_matrix()[None],
-                 f_s=np.array([[0.9, -1.3, -9.5]]), w_s=np.array([[1e-3, -2e-3, 3e-3]]))
+                 vel=np.array([[60.0, 80.0, -3.0]] * 2), f_n=sign * [0.7, -1.1, -9.6],
+                 c_sn=np.repeat(Rotation.from_euler("zyx", [0.7, 0.2, -0.3]).as_matrix()[None],
+                                2, axis=0),
+                 f_s=sign * [0.9, -1.3, -9.5], w_s=sign * [1e-3, -2e-3, 3e-3])
 
 
 class OutputWindow:
