@@ -517,7 +517,7 @@ class OutputWindow:
         self.randoms = self.osc.random_states
         self.plain = np.setdiff1d(np.arange(nc, n), self.randoms)
         self.snaps: dict = {}
-        self.responses = None
+        self.responses = None                  # (J at the chunk's start, ChunkResponses)
         self.stage, self.run, self.tol = 1, 0, tol
         self.single = single
         # each layout column's budget source (-1: none), and the random states'
@@ -583,8 +583,8 @@ class OutputWindow:
         kept = kept + tilt
         full, per_f, ll_f = kept, per_k, ll_k
         if self.stage == 1:                    # and every other term
-            y, transient = responses_at_records(*self.responses[:1], self.phase_terms,
-                                                self.responses[1], rows)
+            J0, chunk = self.responses
+            y, transient = responses_at_records(J0, self.phase_terms, chunk, rows)
             J = y + transient
             J, tr = J[:, :, :M] + 1j * J[:, :, M:], transient[:, :, :M] + 1j * transient[:, :, M:]
             p_x = np.zeros((rows.size, nc, n))

@@ -504,23 +504,26 @@ def chunk_responses(model, terms: RandomPhaseTerms, flight, t0, h, phi_a, record
                           X_rec, _phasors(terms, t[end_pt[record]]), yy, yy_diag, yy_latlon)
 
 
+def _segment_heads(J: np.ndarray, chunk: ChunkResponses) -> tuple[np.ndarray, np.ndarray]:
+    """H = J(t_s) - y(t_s) at each segment start of a chunk (S, n_c, 2 M), J
+    carried from its value at the chunk's start by J(t_e) = y_last + Phi H,
+    and J at the chunk's end."""
+    heads = np.empty((chunk.starts.size,) + J.shape)
+    for s in range(chunk.starts.size):
+        heads[s] = J - chunk.y_first[s]
+        J = chunk.y_last[s] + chunk.transition[s] @ heads[s]
+    return heads, J
+
+
 def responses_at_records(J: np.ndarray, terms: RandomPhaseTerms, chunk: ChunkResponses,
                          rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The unit responses at records ``rows`` of a chunk, J = y + Phi H, from J
-    (n_c, 2 M) at its start (left as it is): their slaved part y and their
-    transient Phi H, each (len(rows), n_c, 2 M) in [Re | Im] (the segments
-    of :func:`advance_responses`)."""
+    (n_c, 2 M) at its start: their slaved part y and their transient Phi H,
+    each (len(rows), n_c, 2 M) in [Re | Im]."""
     rows = np.asarray(rows, dtype=int)
-    y = _responses_from(terms, chunk.X[rows], chunk.phasors[rows])
-    transient = np.zeros_like(y)
-    J = J.copy()
-    for s in range(chunk.starts.size):
-        H = J - chunk.y_first[s]
-        here = np.nonzero(chunk.segment[rows] == s)[0]
-        if here.size:
-            transient[here] = chunk.phi[rows[here]] @ H
-        J = chunk.y_last[s] + chunk.transition[s] @ H
-    return y, transient
+    heads, _ = _segment_heads(J, chunk)
+    return (_responses_from(terms, chunk.X[rows], chunk.phasors[rows]),
+            chunk.phi[rows] @ heads[chunk.segment[rows]])
 
 
 def advance_responses(J: np.ndarray, terms: RandomPhaseTerms, chunk: ChunkResponses,
@@ -548,8 +551,8 @@ def advance_responses(J: np.ndarray, terms: RandomPhaseTerms, chunk: ChunkRespon
     dP, per, latlon = chunk.yy.copy(), chunk.yy_diag.copy(), chunk.yy_latlon.copy()
     nc = J.shape[0]
     U, width = terms.phasor_map, terms.n_forcing_terms
-    for s in range(chunk.starts.size):
-        H = J - chunk.y_first[s]
+    heads, J_end = _segment_heads(J, chunk)
+    for s, H in enumerate(heads):
         rows = np.nonzero(chunk.segment == s)[0]
         if rows.size:
             span = slice(rows[0], rows[-1] + 1)                  # records are in time order
@@ -569,7 +572,7 @@ def advance_responses(J: np.ndarray, terms: RandomPhaseTerms, chunk: ChunkRespon
                 B_total += B
             BP = B_total @ np.swapaxes(phi, 1, 2)
             dP[span] += BP + np.swapaxes(BP, 1, 2)
-        J[:] = chunk.y_last[s] + chunk.transition[s] @ H
+    J[:] = J_end
     return dP, per, latlon
 
 
