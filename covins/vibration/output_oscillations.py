@@ -303,7 +303,7 @@ def v_columns(model, drive) -> np.ndarray:
 
 
 def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_x, R,
-                 sigma2, phi0):
+                 sigma2, phi0, points=None):
     """The output-time oscillations' covariance at a batch of O outputs.
 
     Parameters
@@ -321,6 +321,8 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         The sensor states' (and initial errors') variances.
     phi0 : ndarray (O, n_c, n_c)
         The core transition Phi(t, 0) (the start rest's propagation).
+    points : tuple, optional
+        (drive, A, _tone_parts(...)) at ``times``, if at hand (:func:`_points`).
 
     Returns
     -------
@@ -335,9 +337,7 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
     """
     env = model.vibration_random
     nc, O, n = model.n_core, times.size, sigma2.size
-    drive = model.drive(flight.sample(times))
-    A = core_dynamics(drive, model.earth, model.baro)
-    f, nu, Y, V = _tone_parts(model, drive, A, env)
+    drive, A, (f, nu, Y, V) = _points(model, flight, times) if points is None else points
     if np.any(np.delete(V, osc.v_columns, axis=3) != 0):
         raise RuntimeError("V reaches a column the output-time structure left out")
     Yt = np.ascontiguousarray(Y[..., _ATT])                            # (O, P, nc, 3)
@@ -413,6 +413,14 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
             np.add.at(per[o], col, 4 * (K * v).real)
             np.add.at(per_ll[o], col, 2 * (K[:, 1] * v[:, 0] + K[:, 0] * v[:, 1]).real)
     return dP, per, per_ll, Yt
+
+
+def _points(model, flight, times):
+    """The drive, the core dynamics and the tones' parts (f, nu, Y, V,
+    :func:`covins.vibration.start_value._tone_parts`) at ``times``."""
+    drive = model.drive(flight.sample(times))
+    A = core_dynamics(drive, model.earth, model.baro)
+    return drive, A, _tone_parts(model, drive, A, model.vibration_random)
 
 
 def random_state_terms(osc: OutputOscillations, Yt: np.ndarray, R: np.ndarray, n: int):
@@ -574,10 +582,8 @@ class OutputWindow:
         R = np.swapaxes(p_cs[:, :, q], 1, 2) / np.where(var > 0, var, np.inf)[..., None]
         # the part that keeps growing with the random states, in closed form,
         # and Y_p P_00 Y_p^H (P_00: X_0's covariance, without the random states')
-        drive = self.model.drive(self.flight.sample(times))
-        A = core_dynamics(drive, self.model.earth, self.model.baro)
-        Yt = np.ascontiguousarray(_tone_parts(self.model, drive, A, self.model.vibration_random)
-                                  [2][..., _ATT])
+        points = _points(self.model, self.flight, times)
+        Yt = np.ascontiguousarray(points[2][2][..., _ATT])
         kept, per_k, ll_k = random_state_terms(self.osc, Yt, R, n)
         tilt = tilt_terms(Yt, (p_cc - np.einsum("bqi,bq,bqk->bik", R, var, R))[:, _ATT, _ATT])
         kept = kept + tilt
@@ -591,7 +597,7 @@ class OutputWindow:
             p_x[:, :, self.plain] = p_cs[:, :, self.plain - nc]
             p_x[:, :, :nc] = phi0 @ self.tbar[:, :nc] * self.sigma2[:nc]
             full, per_f, ll_f, _ = output_terms(self.osc, self.model, self.flight, times, J, tr,
-                                                p_x, R, self.sigma2, phi0)
+                                                p_x, R, self.sigma2, phi0, points)
             full = full + tilt
         take = np.zeros(rows.size, dtype=int)  # 1: every term, 2: the growing ones, 0: none
         for b in range(rows.size):
