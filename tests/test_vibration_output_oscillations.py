@@ -130,17 +130,24 @@ def test_random_state_closed_form_equals_its_group_sum():
         np.testing.assert_allclose(per[o].sum(axis=0), np.diagonal(want), rtol=1e-13)
 
 
-def test_the_tolerance_leaves_out_less_than_it_states(monkeypatch):
+@pytest.mark.parametrize("outputs", ["whole seconds", "in a trough"])
+def test_the_tolerance_leaves_out_less_than_it_states(outputs, monkeypatch):
     """vibration-15min (the C-130A's nine tones at rest from zero errors, the
     slowest case: only vibration moves the errors): with the default
     tolerance (1e-6 of every core variance) against every term at every
-    output, every core variance over the first 150 s agrees within 1e-6
-    (measured 6.9e-7, the vertical velocity after 93 s, where the second
-    stage ends: the terms are formed in full over the first 16-24 s and
-    their growing part until 88-96 s). A chunk of 7 steps gives the same to
-    1e-12 (the window decides record by record)."""
+    output, every core variance agrees within 1e-6, at whole seconds over
+    150 s (measured 6.9e-7, the vertical velocity after 93 s, where the second
+    stage ends: every term over the first 25-32 s, the growing part to
+    89-96 s) and with eight more outputs at 11.71 + n / 51 s, where the terms
+    left out first nearly cancel at every one of them (the stop is judged by
+    a bound valid at any phase of the tones: measured 1.0e-7; judged by the
+    records' own values the first stage ended at 11.85 s and left out 7.5e-6
+    at 12 s, from an independent review). A chunk of 7 steps gives the same
+    to 1e-12 (the window decides record by record)."""
     study = load_study("vibration-15min")
     times = np.arange(0.0, 151.0)
+    if outputs != "whole seconds":
+        times = np.unique(np.concatenate([np.arange(0.0, 41.0), 11.71 + np.arange(8) / 51]))
     kw = dict(max_step=study.max_step, max_angle=study.max_angle, budget=False)
     default = propagate(study.model, study.flight, times, **kw).core_cov
     short = propagate(study.model, study.flight, times, chunk=7, **kw).core_cov

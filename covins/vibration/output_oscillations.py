@@ -295,6 +295,33 @@ _group_form = (njit(cache=True, nogil=True)(_group_form_loop) if njit is not Non
                else _group_form_numpy)
 
 
+def _envelope_loop(Z, Cg, Z2, weight, out):
+    """A bound, whatever the tones' phases at the output, on what
+    sum_g w_g (|Z_g|^2 - |C_g|^2 - |Z2_g|^2) adds to each core variance (out):
+    with E = Z - C and E' = E - Z2 it is |E'|^2 + 2 Re(Z2 E'^*) + 2 Re(C E^*),
+    at most |E'|^2 + 2 |Z2| |E'| + 2 |C| |E| (the cross terms turn with the
+    phasors of the parts at the tones' frequencies)."""
+    G, nc = Z.shape
+    for g in range(G):
+        w = weight[g]
+        if w == 0.0:
+            continue
+        for i in range(nc):
+            e = Z[g, i] - Cg[g, i]
+            d = e - Z2[g, i]
+            out[i] += w * (abs(d) ** 2 + 2 * abs(Z2[g, i]) * abs(d) + 2 * abs(Cg[g, i]) * abs(e))
+
+
+def _envelope_numpy(Z, Cg, Z2, weight, out):
+    E = Z - Cg
+    d = E - Z2
+    out += weight @ (np.abs(d) ** 2 + 2 * np.abs(Z2) * np.abs(d) + 2 * np.abs(Cg) * np.abs(E))
+
+
+_envelope = (njit(cache=True, nogil=True)(_envelope_loop) if njit is not None
+             else _envelope_numpy)
+
+
 def v_columns(model, drive) -> np.ndarray:
     """The sensor columns (into s) whose coupling reaches the tilt rows at
     the points of ``drive``: those V has entries on."""
@@ -334,6 +361,11 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         ... of cov(lat, lon).
     Y : ndarray (O, P, n_c, 3) complex
         Y_p on the tilt columns (for :func:`tilt_terms`).
+    envelope : ndarray (O, n_c)
+        A bound on what all but :func:`random_state_terms` add to each core
+        variance, whatever the tones' phases at the output (parts of the
+        terms turn at the tones' frequencies, so a record may fall where they
+        nearly cancel).
     """
     env = model.vibration_random
     nc, O, n = model.n_core, times.size, sigma2.size
@@ -359,7 +391,7 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
     live_r = [np.nonzero(live)[1] for live in osc.w_live]
     inv = [1.0 / (1j * (nu[lp] + s * xh[lr])) for lp, lr, s in zip(live_p, live_r, (1, -1))]
     a12 = np.concatenate([a1, a2], axis=2)                                # (O, nc, 6)
-    dP = np.zeros((O, nc, nc))
+    dP, envelope = np.zeros((O, nc, nc)), np.zeros((O, nc))
     per, per_ll = np.zeros((O, n, nc)), np.zeros((O, n))
     for o in range(O):
         # carried: the responses, the random states' rho_m, the start rest
@@ -392,6 +424,12 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         dP[o] = 2 * (low + np.tril(low, -1).T)
         per[o] *= 2
         per_ll[o] *= 2
+        # the bound on all but the Y_p rho_m part (random_state_terms) at any phase
+        Z2 = np.zeros((G, nc), dtype=complex)
+        _group_sums(E[cut_e[2]:cut_e[3]], osc.missing_group[cut_e[2]:cut_e[3]],
+                    osc.missing_flip[cut_e[2]:cut_e[3]], Z2)
+        _envelope(Z, Cg, Z2, weight, envelope[o])
+        envelope[o] *= 2
         # the phase-free groups: D_0 = 2 Re E_0 against X_0 and itself
         if zg.size:
             D = 2 * (Z[zg] - Cg[zg]).real                               # (Gz, nc)
@@ -403,6 +441,8 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
             np.add.at(per[o], col, 2 * D * px + wz * D**2)
             np.add.at(per_ll[o], col, D[:, 1] * px[:, 0] + D[:, 0] * px[:, 1]
                       + wz[:, 0] * D[:, 1] * D[:, 0])
+            E0 = np.abs(Z[zg] - Cg[zg])                                # |D| <= 2 |E_0|
+            envelope[o] += np.sum(4 * E0 * np.abs(px) + 4 * wz * E0**2, axis=0)
         # Y_p X_0 against K_p = C_p + E_p on e_p: 2 Re(K v^T + v K^T), v = conj(Y_p) P_sx
         if sg.size:
             K = np.where(sf[:, None], np.conj(Z[sg]), Z[sg])
@@ -412,7 +452,8 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
             dP[o] += 2 * (cross + cross.T).real
             np.add.at(per[o], col, 4 * (K * v).real)
             np.add.at(per_ll[o], col, 2 * (K[:, 1] * v[:, 0] + K[:, 0] * v[:, 1]).real)
-    return dP, per, per_ll, Yt
+            envelope[o] += np.sum(4 * np.abs(K) * np.abs(v), axis=0)
+    return dP, per, per_ll, Yt, envelope
 
 
 def _points(model, flight, times):
@@ -565,11 +606,13 @@ class OutputWindow:
         (no sources without a budget).
 
         Record by record, in ``stage`` 1 every term; once ``RUN`` records in a
-        row leave out less than ``tol`` of every core variance with only the
-        terms that keep growing with the random states
-        (:func:`random_state_terms`, :func:`tilt_terms`), stage 2 takes only
-        those; once they are below it for as many records, none (stage 3:
-        done). The decision is per record in time order, so it does not
+        row would leave out less than ``tol`` of every core variance with only
+        the terms that keep growing with the random states
+        (:func:`random_state_terms`, :func:`tilt_terms`), by a bound valid at
+        any phase of the tones (the rest turns at their frequencies, so a
+        record may sample it where it nearly cancels), stage 2 takes only
+        those, which do not turn; once they are below it for as many records,
+        none (stage 3: done). The decision is per record in time order, so it does not
         depend on how the records fall into batches or chunks."""
         from covins.vibration.random_phase import responses_at_records
 
@@ -596,15 +639,16 @@ class OutputWindow:
             p_x = np.zeros((rows.size, nc, n))
             p_x[:, :, self.plain] = p_cs[:, :, self.plain - nc]
             p_x[:, :, :nc] = phi0 @ self.tbar[:, :nc] * self.sigma2[:nc]
-            full, per_f, ll_f, _ = output_terms(self.osc, self.model, self.flight, times, J, tr,
-                                                p_x, R, self.sigma2, phi0, points)
+            full, per_f, ll_f, _, envelope = output_terms(self.osc, self.model, self.flight,
+                                                          times, J, tr, p_x, R, self.sigma2,
+                                                          phi0, points)
             full = full + tilt
         take = np.zeros(rows.size, dtype=int)  # 1: every term, 2: the growing ones, 0: none
         for b in range(rows.size):
             take[b] = self.stage if self.stage < 3 else 0
             limit = self.tol * np.abs(total[b])
-            left = full[b] - kept[b] if self.stage == 1 else kept[b]
-            self.run = self.run + 1 if np.all(np.abs(np.diagonal(left)) <= limit) else 0
+            left = envelope[b] if self.stage == 1 else np.abs(np.diagonal(kept[b]))
+            self.run = self.run + 1 if np.all(left <= limit) else 0
             if self.stage < 3 and self.run == self.RUN:
                 self.stage, self.run = self.stage + 1, 0
         one, two = take == 1, take == 2
