@@ -309,7 +309,15 @@ def _envelope_loop(Z, Cg, Z2, weight, out):
         for i in range(nc):
             e = Z[g, i] - Cg[g, i]
             d = e - Z2[g, i]
-            out[i] += w * (abs(d) ** 2 + 2 * abs(Z2[g, i]) * abs(d) + 2 * abs(Cg[g, i]) * abs(e))
+            d2 = d.real * d.real + d.imag * d.imag
+            v = d2
+            z2 = Z2[g, i].real ** 2 + Z2[g, i].imag ** 2
+            if z2 > 0.0:
+                v += 2 * np.sqrt(z2 * d2)
+            c2 = Cg[g, i].real ** 2 + Cg[g, i].imag ** 2
+            if c2 > 0.0:
+                v += 2 * np.sqrt(c2 * (e.real * e.real + e.imag * e.imag))
+            out[i] += w * v
 
 
 def _envelope_numpy(Z, Cg, Z2, weight, out):
