@@ -424,18 +424,20 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
             w[:, _VEL] += cross * iv
         Cg = np.zeros((G, nc), dtype=complex)
         _group_sums(C, osc.carried_group, osc.carried_flip, Cg)
-        Z = Cg.copy()
-        _group_sums(E, osc.missing_group, osc.missing_flip, Z)
+        # the Y_p rho_m part (random_state_terms) apart, for the bound below
+        Z2 = np.zeros((G, nc), dtype=complex)
+        e2 = slice(cut_e[2], cut_e[3])
+        _group_sums(E[e2], osc.missing_group[e2], osc.missing_flip[e2], Z2)
+        Z = Cg + Z2
+        for rest in (slice(0, cut_e[2]), slice(cut_e[3], cut_e[-1])):
+            _group_sums(E[rest], osc.missing_group[rest], osc.missing_flip[rest], Z)
         # sum over the other groups of 2 Re[Z P Z^H - C P C^H]
         low = np.zeros((nc, nc))
         _group_form(Z, Cg, weight, osc.column, low, per[o], per_ll[o])
         dP[o] = 2 * (low + np.tril(low, -1).T)
         per[o] *= 2
         per_ll[o] *= 2
-        # the bound on all but the Y_p rho_m part (random_state_terms) at any phase
-        Z2 = np.zeros((G, nc), dtype=complex)
-        _group_sums(E[cut_e[2]:cut_e[3]], osc.missing_group[cut_e[2]:cut_e[3]],
-                    osc.missing_flip[cut_e[2]:cut_e[3]], Z2)
+        # the bound on all but the Y_p rho_m part at any phase
         _envelope(Z, Cg, Z2, weight, envelope[o])
         envelope[o] *= 2
         # the phase-free groups: D_0 = 2 Re E_0 against X_0 and itself
@@ -588,6 +590,9 @@ class OutputWindow:
                     self.owner[src.index:src.index + src.size] = i
             self.n_sources = len(sources)
             self.blocks = [i for i, src in enumerate(sources) if src.kind == "block"]
+            has = self.owner >= 0                  # columns -> sources, as a matrix
+            self.onehot = np.zeros((self.n_sources, n))
+            self.onehot[self.owner[has], np.nonzero(has)[0]] = 1.0
 
     def advance_to(self, phi_a, a: int, b: int):
         """Phi(t, 0) over the chunk's local steps a..b-1."""
@@ -665,12 +670,8 @@ class OutputWindow:
             return dP, np.zeros((rows.size, 0, nc)), np.zeros((rows.size, 0))
         per = np.where(one[:, None, None], per_f, 0.0) + np.where(two[:, None, None], per_k, 0.0)
         per_ll = np.where(one[:, None], ll_f, 0.0) + np.where(two[:, None], ll_k, 0.0)
-        S = self.n_sources
-        onehot = np.zeros((S, n))
-        has = self.owner >= 0
-        onehot[self.owner[has], np.nonzero(has)[0]] = 1.0
-        diag = np.einsum("sn,bni->bsi", onehot, per)
-        latlon = per_ll @ onehot.T
+        diag = np.einsum("sn,bni->bsi", self.onehot, per)
+        latlon = per_ll @ self.onehot.T
         own = np.array([s[4] for s in snaps])                            # (B, S, nc, nc)
         for k, src in enumerate(self.owner[self.randoms]):               # their sources
             if src >= 0:
