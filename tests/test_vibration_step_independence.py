@@ -78,3 +78,23 @@ def test_fixed_phases_one_and_ten_second_steps_agree_on_the_departure():
     flight, times = departure(), np.arange(10.0, 301.0, 10.0)
     rel = relative_differences(study, flight, times)
     assert max(rel.values()) < 1e-5, rel
+
+
+def test_fixed_phases_noise_shares_do_not_depend_on_the_step_at_rest():
+    """Every SIGN-III source (c130a-total) with fixed-phase vibration, at rest:
+    each noise source's budget share at 1 to 30 s with 5 s and 0.5 s steps
+    within 1e-10 of its largest value (rounding; steps at rest are exact).
+    The noise that enters the slow state over a step reaches x_c through
+    (I + Y1), and a noise-driven sensor state's through Z1 (the gyro drifts,
+    on which V has entries): without those, 1.6e-5 of the gyro x drift
+    noise's share (covins.vibration.oscillatory.fixed_phase_step)."""
+    study = load_study("c130a-total", ['vibration.model="c130a"', 'vibration.phases="fixed"'])
+    flight = load_study("vibration-15min").flight
+    times = np.array([0.0, 1.0, 2.0, 5.0, 10.0, 30.0])
+    coarse, fine = (propagate(study.model, flight, times, max_step=h) for h in (5.0, 0.5))
+    noise = [i for i, src in enumerate(fine.sources) if src.kind == "noise"]
+    a, b = coarse.source_core_var[1:, noise], fine.source_core_var[1:, noise]
+    scale = np.abs(b).max(axis=(0, 2))
+    live = scale > 0
+    rel = np.abs(a - b).max(axis=(0, 2))[live] / scale[live]
+    assert live.sum() >= 6 and np.max(rel) < 1e-10, dict(zip(np.array(noise)[live], rel))

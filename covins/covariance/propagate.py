@@ -342,8 +342,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         if model.vibration_tones is not None:   # fixed phases: the oscillatory terms
             from covins.vibration.oscillatory import fixed_phase_step
 
-            phi_a, phi_b = fixed_phase_step(model, flight, t0, h, ops.phi_a, ops.phi_b)
-            ops = replace(ops, phi_a=phi_a, phi_b=phi_b)
+            ops = fixed_phase_step(model, flight, t0, h, ops, white_states)
         responses = None
         if terms is not None:
             responses = chunk_responses(model, terms, flight, t0, h, ops.phi_a,

@@ -599,29 +599,57 @@ def end_point_parts(model, flight, t0, h):
     return Z, Y, WV, inverse, affected
 
 
-def fixed_phase_step(model, flight, t0, h, phi_a, phi_b) -> tuple[np.ndarray, np.ndarray]:
+def fixed_phase_step(model, flight, t0, h, ops, white=()):
     """The step operators with every oscillatory term of fixed-phase vibration.
 
-    ``phi_a``, ``phi_b`` are those of the slow system (the rectified constant
-    and the sculling drift in its coupling, :func:`sculling_couplings`). With
-    x_c = (I + Y) x_slow + Z s (see above; Y, Z at the step ends from the step's
-    own flight phase, :func:`end_point_parts`) a step from t0 to t1 is
+    ``ops`` (:class:`covins.covariance.discretize.StepOperators`) are those of
+    the slow system (the rectified constant and the sculling drift in its
+    coupling, :func:`sculling_couplings`). With x_c = (I + Y) x_slow + Z s (see
+    above; Y, Z at the step ends from the step's own flight phase,
+    :func:`end_point_parts`) and over a step from t0 to t1 x_slow+ = a x_slow
+    + b s + w, s+ = d s + w_s (the slow system's noises w, w_s), a step is
 
-        phi_a' = (I + Y1) phi_a (I - Y0),
-        phi_b' = (I + Y1) (phi_b - phi_a (I - Y0) Z0) + Z1.
+        x_c+ = (I + Y1) [a (I - Y0) (x_c - Z0 s) + b s + w] + Z1 (d s + w_s):
 
-    Without the core coupling (Y = W = V = 0) this is the end-point form
-    phi_b + Z1 - phi_a Z0 of the sensor columns.
+        phi_a' = (I + Y1) a (I - Y0),
+        phi_b' = (I + Y1) (b - a (I - Y0) Z0) + Z1 diag(d),
+        q_cs'  = (I + Y1) q_cs + Z1 diag(q_ss),
+        q_cc'  = (I + Y1) q_cc (I + Y1)^T
+                 + sum_j [(I + Y1) q_cs,j z_j^T + z_j q_cs,j^T (I + Y1)^T + q_ss,j z_j z_j^T]
+
+    (z_j the column j of Z1, summed over each noise slot's states). Without
+    the core coupling (Y = W = V = 0) this is the end-point form
+    b + Z1 d - a Z0 of the sensor columns, and the noise gains only the Z1 w_s
+    terms. A white input (``white``, into s) has no value at t1, so Z may not
+    reach one.
     """
     n = t0.size
     Z, Y, WV, inverse, affected = end_point_parts(model, flight, t0, h)
-    Z0, Z1 = np.zeros(phi_b.shape), np.zeros(phi_b.shape)
+    Z0, Z1 = np.zeros(ops.phi_b.shape), np.zeros(ops.phi_b.shape)
     Z0[:, :, affected], Z1[:, :, affected] = Z[inverse[:n]], Z[inverse[n:]]
-    if not model.vibration_core:
-        return phi_a, phi_b + Z1 - phi_a @ Z0
-    Z0 += WV[inverse[:n]]
-    Z1 += WV[inverse[n:]]
-    eye = np.eye(phi_a.shape[1])
-    right = phi_a @ (eye - Y[inverse[:n]])
-    left = eye + Y[inverse[n:]]
-    return left @ right, left @ (phi_b - right @ Z0) + Z1
+    if model.vibration_core:
+        Z0 += WV[inverse[:n]]
+        Z1 += WV[inverse[n:]]
+        right = ops.phi_a @ (np.eye(ops.phi_a.shape[1]) - Y[inverse[:n]])
+        left = np.eye(ops.phi_a.shape[1]) + Y[inverse[n:]]
+        phi_a, phi_b = left @ right, left @ (ops.phi_b - right @ Z0)
+        q_cs = left @ ops.q_cs
+        q_cc = left[:, None] @ ops.q_cc @ np.swapaxes(left, 1, 2)[:, None]
+    else:
+        phi_a, phi_b = ops.phi_a, ops.phi_b - ops.phi_a @ Z0
+        q_cs, q_cc = ops.q_cs, ops.q_cc.copy()
+    if np.any(Z1[:, :, np.asarray(white, dtype=int)] != 0):
+        raise ValueError("fixed-phase vibration reaches a white input's column; "
+                         "its oscillation needs the input's value, which a white input has not")
+    slots = ops.slots or tuple(np.array([j]) for j in ops.noisy)
+    for k, states in enumerate(slots):           # the noise w_s through Z1
+        for j in states:
+            z, c = Z1[:, :, j], q_cs[:, :, j]
+            if not np.any(z):
+                continue
+            zc = z[:, :, None] * c[:, None, :]
+            q_cc[:, k] += zc + np.swapaxes(zc, 1, 2) + ops.q_ss[:, j, None, None] * (
+                z[:, :, None] * z[:, None, :])
+    q_cs = q_cs + Z1 * ops.q_ss[:, None, :]
+    return dataclasses.replace(ops, phi_a=phi_a, phi_b=phi_b + Z1 * ops.phi_d[:, None, :],
+                               q_cs=q_cs, q_cc=q_cc)
