@@ -176,3 +176,35 @@ def test_every_source_of_the_full_model_with_vibration_adds_up():
     assert np.max(np.abs(parts / total - 1)) < 1e-12
     latlon = result.source_latlon.sum(axis=1)[1:] - result.core_cov[1:, 1, 0]
     assert np.max(np.abs(latlon) / np.sqrt(total[:, 0] * total[:, 1])) < 1e-12
+
+
+@pytest.mark.skipif(oo.njit is None, reason="numba not installed: the numpy twins run")
+def test_compiled_group_kernels_equal_their_numpy_twins():
+    """The compiled W sums and quadratic form (with the phase-free bound)
+    against their numpy twins on random groups, conjugated entries and
+    zero-weight groups among them: within 1e-13 of each result's largest
+    element (summation order only)."""
+    rng = np.random.default_rng(5)
+    G, nc, P, R, L, n = 400, 9, 6, 30, 900, 20
+    cplx = lambda *shape: rng.normal(size=shape) + 1j * rng.normal(size=shape)  # noqa: E731
+    f, X, inv = cplx(P, 3), cplx(R, 3), cplx(L)
+    tone, row, group = rng.integers(0, P, L), rng.integers(0, R, L), rng.integers(0, G, L)
+    flip = rng.random(L) < 0.5
+    a1, a2 = rng.normal(size=(nc, 3)), rng.normal(size=(nc, 3))
+    start = cplx(G, nc)                     # the sums add to what is there
+    Z = [start.copy(), start.copy()]
+    for w_sums, out in zip((oo._w_sums, oo._w_sums_numpy), Z):
+        w_sums(f, X, tone, row, inv, a1, a2, group, flip, out)
+    assert np.abs(Z[0] - Z[1]).max() <= 1e-13 * np.abs(Z[1]).max()
+    Zg, Cg, Z2 = cplx(G, nc), cplx(G, nc), cplx(G, nc)
+    Cg[: G // 2] = 0.0
+    Z2[::3] = 0.0
+    weight = np.where(rng.random(G) < 0.1, 0.0, rng.random(G))
+    column = rng.integers(0, n, G)
+    outs = []
+    for form in (oo._form, oo._form_numpy):
+        out = (np.zeros((nc, nc)), np.zeros((n, nc)), np.zeros(n), np.zeros(nc))
+        form(Zg, Cg, Z2, weight, column, *out)
+        outs.append(out)
+    for compiled, twin in zip(*outs):
+        assert np.abs(compiled - twin).max() <= 1e-13 * np.abs(twin).max()

@@ -435,7 +435,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             done, at = 0, 0                               # records and steps done
             while window is not None and done < sel.size:
                 # random phases: the oscillations at the outputs while they matter
-                batch = range(done, min(sel.size, done + window.BATCH))
+                batch = range(done, min(sel.size, done + window.batch_size()))
                 for r in batch:
                     window.advance_to(ops.phi_a, at, local[r] + 1)
                     run(at, local[r] + 1, r, r + 1)

@@ -73,10 +73,11 @@ _ATT, _VEL = slice(6, 9), slice(3, 6)
 class OutputOscillations:
     """The monomials of the output-time oscillations and their groups.
 
-    Entries come in a fixed order (carried: responses, random states, start
-    rest; missing: Y times transients, Y times the random states, V, W);
-    each entry has its group among the G distinct (+-n, column) and is
-    conjugated where it is its pair's second.
+    Entries come in a fixed order (carried: responses, random states;
+    missing: Y times transients, Y times the random states, V, W); each
+    entry has its group among the G distinct (+-n, column) and is conjugated
+    where it is its pair's second. The start rest Phi(t, 0) c is carried
+    too; Phi(t, 0) is real, so its entries are summed per group once.
 
     Attributes
     ----------
@@ -96,8 +97,9 @@ class OutputOscillations:
         The tilt oscillation's monomials (:func:`covins.vibration.start_value._tilt_spec`).
     w_live : ndarray (2, P, R) bool
         The W entries (mu != 0) per sign, tone and tilt monomial.
-    rest : ndarray (N_r, n_c) complex
-        The start rest's coefficients.
+    rest : ndarray (G_r, n_c) complex
+        The start rest's sums of its coefficients c (conjugated where
+        flipped) per group: its groups are the first G_r.
     carried_flip, missing_flip : ndarray bool
     carried_group, missing_group : ndarray int
         Each entry's group.
@@ -200,6 +202,16 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     group, flip, first = _groups(exps, cols)
     nC = sum(len(c) for c in carried_j)
     carried_cuts = tuple(np.cumsum([0] + [len(c) for c in carried_j]).tolist())
+    at = slice(carried_cuts[2], carried_cuts[3])                  # the start rest, summed
+    is_rest = np.zeros(first.size, dtype=bool)
+    is_rest[group[at]] = True
+    order = np.concatenate([np.nonzero(is_rest)[0], np.nonzero(~is_rest)[0]])
+    renumber = np.empty_like(order)
+    renumber[order] = np.arange(order.size)                         # the rest's groups first
+    group, first = renumber[group], first[order]
+    rest_sum = np.zeros((int(is_rest.sum()), nc), dtype=complex)
+    np.add.at(rest_sum, group[at], np.where(flip[at, None], np.conj(rx), rx))
+    carried_cuts = carried_cuts[:3]
     missing_cuts = tuple(np.cumsum([0] + [len(c) for c in missing_j]).tolist())
     gexp = exps[first] * np.where(flip[first], -1, 1).astype(np.int8)[:, None]   # canonical
     zero = ~np.any(gexp != 0, axis=1)
@@ -215,7 +227,8 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
                               rho_carried, (np.array(vp, np.int64), np.array(vc, np.int64),
                                             np.array(vx, complex)),
                               np.asarray(sorted(v_columns), dtype=np.int64), tilt, w_live,
-                              rx, flip[:nC], flip[nC:], group[:nC].copy(), group[nC:].copy(),
+                              rest_sum, flip[:carried_cuts[2]], flip[nC:],
+                              group[:carried_cuts[2]].copy(), group[nC:].copy(),
                               carried_cuts, missing_cuts,
                               gexp, cols[first], zero, (single_p, single_g, single_flip),
                               (pa, pb, gamma, q_column))
@@ -264,9 +277,52 @@ _group_sums = (njit(cache=True, nogil=True)(_group_sums_loop) if njit is not Non
                else _group_sums_numpy)
 
 
-def _group_form_loop(Z, Cg, weight, column, dP, per, per_ll):
-    """sum_g w_g Re(Z_g Z_g^H - C_g C_g^H) into dP (lower triangle), and per
-    layout column the diagonal (per) and the (1, 0) element (per_ll)."""
+def _w_sums_loop(f, X, tone, row, inv, a1, a2, group, flip, Z):
+    """The W entries summed into their groups, Z[group[l]] += w_l (conjugated
+    where flip[l]), with c = f_p x X_r for the entry's tone p and tilt
+    monomial r and iv = 1 / (j mu):
+    w = A[:, vel] c iv^2 + (A^2)[:, vel] c iv^3, plus c iv on the velocity rows
+    (a1, a2: the velocity columns of A and A^2)."""
+    nc = a1.shape[0]
+    c = np.empty(3, dtype=np.complex128)
+    for e in range(tone.shape[0]):
+        fp, x = f[tone[e]], X[row[e]]
+        c[0] = fp[1] * x[2] - fp[2] * x[1]
+        c[1] = fp[2] * x[0] - fp[0] * x[2]
+        c[2] = fp[0] * x[1] - fp[1] * x[0]
+        iv = inv[e]
+        iv2 = iv * iv
+        iv3 = iv2 * iv
+        g = group[e]
+        for i in range(nc):
+            w = 0j
+            for k in range(3):
+                w += (a1[i, k] * iv2 + a2[i, k] * iv3) * c[k]
+            if 3 <= i < 6:
+                w += c[i - 3] * iv
+            Z[g, i] += w.conjugate() if flip[e] else w
+
+
+def _w_sums_numpy(f, X, tone, row, inv, a1, a2, group, flip, Z):
+    cross = np.cross(f[tone], X[row])                                    # (L, 3)
+    iv = inv[:, None]
+    w = (cross * iv**2) @ a1.T + (cross * iv**3) @ a2.T
+    w[:, _VEL] += cross * iv
+    _group_sums_numpy(w, group, flip, Z)
+
+
+_w_sums = njit(cache=True, nogil=True)(_w_sums_loop) if njit is not None else _w_sums_numpy
+
+
+def _form_loop(Z, Cg, Z2, weight, column, dP, per, per_ll, envelope):
+    """Over the groups, sum_g w_g Re(Z_g Z_g^H - C_g C_g^H) into dP (lower
+    triangle), per layout column the diagonal (per) and the (1, 0) element
+    (per_ll); and into ``envelope`` a bound, whatever the tones' phases at
+    the output, on what sum_g w_g (|Z_g|^2 - |C_g|^2 - |Z2_g|^2) adds to each
+    core variance: with E = Z - C and E' = E - Z2 it is
+    |E'|^2 + 2 Re(Z2 E'^*) + 2 Re(C E^*), at most |E'|^2 + 2 |Z2| |E'| + 2 |C| |E|
+    (the cross terms turn with the phasors of the parts at the tones'
+    frequencies)."""
     G, nc = Z.shape
     for g in range(G):
         w = weight[g]
@@ -278,56 +334,34 @@ def _group_form_loop(Z, Cg, weight, column, dP, per, per_ll):
             for k in range(i + 1):
                 dP[i, k] += w * ((zr * Z[g, k].real + zi * Z[g, k].imag)
                                  - (cr * Cg[g, k].real + ci * Cg[g, k].imag))
-            per[j, i] += w * ((zr * zr + zi * zi) - (cr * cr + ci * ci))
+            c2 = cr * cr + ci * ci
+            per[j, i] += w * ((zr * zr + zi * zi) - c2)
+            er, ei = zr - cr, zi - ci
+            dr, di = er - Z2[g, i].real, ei - Z2[g, i].imag
+            d2 = dr * dr + di * di
+            v = d2
+            z2 = Z2[g, i].real ** 2 + Z2[g, i].imag ** 2
+            if z2 > 0.0:
+                v += 2 * np.sqrt(z2 * d2)
+            if c2 > 0.0:
+                v += 2 * np.sqrt(c2 * (er * er + ei * ei))
+            envelope[i] += w * v
         per_ll[j] += w * ((Z[g, 1].real * Z[g, 0].real + Z[g, 1].imag * Z[g, 0].imag)
                           - (Cg[g, 1].real * Cg[g, 0].real + Cg[g, 1].imag * Cg[g, 0].imag))
 
 
-def _group_form_numpy(Z, Cg, weight, column, dP, per, per_ll):
+def _form_numpy(Z, Cg, Z2, weight, column, dP, per, per_ll, envelope):
     w = weight[:, None]
     dP += np.tril((Z.T @ np.conj(w * Z) - Cg.T @ np.conj(w * Cg)).real)
     np.add.at(per, column, w * (np.abs(Z) ** 2 - np.abs(Cg) ** 2))
     np.add.at(per_ll, column, weight * (Z[:, 1] * np.conj(Z[:, 0])
                                         - Cg[:, 1] * np.conj(Cg[:, 0])).real)
-
-
-_group_form = (njit(cache=True, nogil=True)(_group_form_loop) if njit is not None
-               else _group_form_numpy)
-
-
-def _envelope_loop(Z, Cg, Z2, weight, out):
-    """A bound, whatever the tones' phases at the output, on what
-    sum_g w_g (|Z_g|^2 - |C_g|^2 - |Z2_g|^2) adds to each core variance (out):
-    with E = Z - C and E' = E - Z2 it is |E'|^2 + 2 Re(Z2 E'^*) + 2 Re(C E^*),
-    at most |E'|^2 + 2 |Z2| |E'| + 2 |C| |E| (the cross terms turn with the
-    phasors of the parts at the tones' frequencies)."""
-    G, nc = Z.shape
-    for g in range(G):
-        w = weight[g]
-        if w == 0.0:
-            continue
-        for i in range(nc):
-            e = Z[g, i] - Cg[g, i]
-            d = e - Z2[g, i]
-            d2 = d.real * d.real + d.imag * d.imag
-            v = d2
-            z2 = Z2[g, i].real ** 2 + Z2[g, i].imag ** 2
-            if z2 > 0.0:
-                v += 2 * np.sqrt(z2 * d2)
-            c2 = Cg[g, i].real ** 2 + Cg[g, i].imag ** 2
-            if c2 > 0.0:
-                v += 2 * np.sqrt(c2 * (e.real * e.real + e.imag * e.imag))
-            out[i] += w * v
-
-
-def _envelope_numpy(Z, Cg, Z2, weight, out):
     E = Z - Cg
     d = E - Z2
-    out += weight @ (np.abs(d) ** 2 + 2 * np.abs(Z2) * np.abs(d) + 2 * np.abs(Cg) * np.abs(E))
+    envelope += weight @ (np.abs(d) ** 2 + 2 * np.abs(Z2) * np.abs(d) + 2 * np.abs(Cg) * np.abs(E))
 
 
-_envelope = (njit(cache=True, nogil=True)(_envelope_loop) if njit is not None
-             else _envelope_numpy)
+_form = njit(cache=True, nogil=True)(_form_loop) if njit is not None else _form_numpy
 
 
 def v_columns(model, drive) -> np.ndarray:
@@ -383,7 +417,7 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
     Yt = np.ascontiguousarray(Y[..., _ATT])                            # (O, P, nc, 3)
     YtT = np.ascontiguousarray(np.swapaxes(Yt, 2, 3))                  # (O, P, 3, nc)
     _, xh, _, X = _tilt_monomials(model, drive, A, env, osc.tilt)
-    a1, a2 = A[:, :, _VEL], (A @ A)[:, :, _VEL]
+    a1, a2 = (np.ascontiguousarray(a[:, :, _VEL]) for a in (A, A @ A))
     rc, ra = osc.response
     vp, vc, vx = osc.v_entries
     weight = np.where(osc.zero, 0.0, sigma2[osc.column])                 # phase-free apart
@@ -392,13 +426,14 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
     G = osc.column.size
     cut_c, cut_e = osc.carried_cuts, osc.missing_cuts
     C = np.zeros((cut_c[-1], nc), dtype=complex)
-    E = np.zeros((cut_e[-1], nc), dtype=complex)
+    E = np.zeros((cut_e[4], nc), dtype=complex)                        # W: summed as formed
     Nr, Nm = rc.size, osc.rho.shape[0]
     P = Yt.shape[1]
     live_p = [np.nonzero(live)[0] for live in osc.w_live]       # the live (tone, monomial) pairs
     live_r = [np.nonzero(live)[1] for live in osc.w_live]
     inv = [1.0 / (1j * (nu[lp] + s * xh[lr])) for lp, lr, s in zip(live_p, live_r, (1, -1))]
-    a12 = np.concatenate([a1, a2], axis=2)                                # (O, nc, 6)
+    w_at = [slice(cut_e[4 + i], cut_e[5 + i]) for i in range(2)]
+    Gr = osc.rest.shape[0]
     dP, envelope = np.zeros((O, nc, nc)), np.zeros((O, nc))
     per, per_ll = np.zeros((O, n, nc)), np.zeros((O, n))
     for o in range(O):
@@ -406,7 +441,10 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         rho = osc.rho @ R[o]                                            # (Nm, nc)
         C[cut_c[0]:cut_c[1]] = (J[o][:, rc] * ra).T
         C[cut_c[1]:cut_c[2]] = rho[osc.rho_carried]
-        C[cut_c[2]:cut_c[3]] = osc.rest @ phi0[o].T
+        Cg = np.empty((G, nc), dtype=complex)
+        np.matmul(osc.rest, phi0[o].T, out=Cg[:Gr])
+        Cg[Gr:] = 0.0
+        _group_sums(C, osc.carried_group, osc.carried_flip, Cg)
         # missing: Y (its conjugate on -e_p) times the transients and rho_m; V
         Ta = (transient[o][_ATT][:, rc] * ra).T                         # (Nr, 3)
         np.matmul(Ta[None], YtT[o], out=E[cut_e[0]:cut_e[1]].reshape(P, Nr, nc))
@@ -414,31 +452,25 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         np.matmul(np.ascontiguousarray(rho[:, _ATT])[None], YtT[o],
                   out=E[cut_e[2]:cut_e[3]].reshape(P, Nm, nc))
         E[cut_e[3]:cut_e[4]] = V[o][vp, :, vc] * vx[:, None]
-        # W: f_p x X^(+-) / (j mu)^q, Neumann sum in A
-        Xo = X[o] * np.exp(1j * xh * times[o])[:, None]
-        for i, Xs in enumerate((Xo, np.conj(Xo))):
-            cross = np.cross(f[o][live_p[i]], Xs[live_r[i]])                   # (L, 3)
-            iv = inv[i][:, None]
-            w = E[cut_e[4 + i]:cut_e[5 + i]]
-            np.matmul(np.concatenate([cross * iv**2, cross * iv**3], axis=1), a12[o].T, out=w)
-            w[:, _VEL] += cross * iv
-        Cg = np.zeros((G, nc), dtype=complex)
-        _group_sums(C, osc.carried_group, osc.carried_flip, Cg)
         # the Y_p rho_m part (random_state_terms) apart, for the bound below
         Z2 = np.zeros((G, nc), dtype=complex)
         e2 = slice(cut_e[2], cut_e[3])
         _group_sums(E[e2], osc.missing_group[e2], osc.missing_flip[e2], Z2)
         Z = Cg + Z2
-        for rest in (slice(0, cut_e[2]), slice(cut_e[3], cut_e[-1])):
-            _group_sums(E[rest], osc.missing_group[rest], osc.missing_flip[rest], Z)
-        # sum over the other groups of 2 Re[Z P Z^H - C P C^H]
+        for part in (slice(0, cut_e[2]), slice(cut_e[3], cut_e[4])):
+            _group_sums(E[part], osc.missing_group[part], osc.missing_flip[part], Z)
+        # W: f_p x X^(+-) / (j mu)^q, Neumann sum in A
+        Xo = X[o] * np.exp(1j * xh * times[o])[:, None]
+        for i, Xs in enumerate((Xo, np.conj(Xo))):
+            _w_sums(np.ascontiguousarray(f[o]), np.ascontiguousarray(Xs), live_p[i], live_r[i], inv[i], a1[o], a2[o],
+                    osc.missing_group[w_at[i]], osc.missing_flip[w_at[i]], Z)
+        # sum over the other groups of 2 Re[Z P Z^H - C P C^H], and the bound
+        # on all but the Y_p rho_m part at any phase
         low = np.zeros((nc, nc))
-        _group_form(Z, Cg, weight, osc.column, low, per[o], per_ll[o])
+        _form(Z, Cg, Z2, weight, osc.column, low, per[o], per_ll[o], envelope[o])
         dP[o] = 2 * (low + np.tril(low, -1).T)
         per[o] *= 2
         per_ll[o] *= 2
-        # the bound on all but the Y_p rho_m part at any phase
-        _envelope(Z, Cg, Z2, weight, envelope[o])
         envelope[o] *= 2
         # the phase-free groups: D_0 = 2 Re E_0 against X_0 and itself
         if zg.size:
@@ -561,8 +593,9 @@ class OutputWindow:
 
     #: Records in a row below the tolerance that end a stage.
     RUN = 8
-    #: Records formed at once (the decision is per record either way).
-    BATCH = 8
+    #: Records formed at once in stage 1 and in stage 2 (the decision is per
+    #: record either way; stage 2's terms are few small products per record).
+    BATCH = (8, 32)
 
     def __init__(self, model, flight, terms, entries, tbar, sources, single, tol):
         self.model, self.flight, self.phase_terms = model, flight, terms
@@ -593,6 +626,12 @@ class OutputWindow:
             has = self.owner >= 0                  # columns -> sources, as a matrix
             self.onehot = np.zeros((self.n_sources, n))
             self.onehot[self.owner[has], np.nonzero(has)[0]] = 1.0
+
+    def batch_size(self) -> int:
+        """The records to form next: ``BATCH``, or within a run below the
+        tolerance only those that would end it (a record past the end of a
+        stage would be formed with terms that stage no longer takes)."""
+        return self.BATCH[self.stage - 1] if self.run == 0 else self.RUN - self.run
 
     def advance_to(self, phi_a, a: int, b: int):
         """Phi(t, 0) over the chunk's local steps a..b-1."""
