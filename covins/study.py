@@ -411,12 +411,13 @@ class StudyResult:
 
 def run_study(study: Study, progress=None) -> StudyResult:
     """Propagate the study's covariance with its budget; tabulate in report units."""
-    from covins.covariance.outputs import output_budget, output_sigma, resolve
+    from covins.covariance.outputs import core_rows, output_budget, output_sigma, resolve
     from covins.covariance.propagate import propagate
     from covins.units import from_si
 
     result = propagate(study.model, study.flight, study.times, max_step=study.max_step,
-                       max_angle=study.max_angle, budget=True, progress=progress)
+                       max_angle=study.max_angle, budget=True, progress=progress,
+                       judge_rows=core_rows(study.outputs, study.model))
     at = int(np.argmin(np.abs(result.time - study.budget_at)))
     groups = {s.name: s.group for s in result.sources}
     group_names = list(dict.fromkeys(groups.values()))

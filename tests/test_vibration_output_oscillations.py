@@ -161,6 +161,35 @@ def test_the_tolerance_leaves_out_less_than_it_states(outputs, monkeypatch):
     assert np.max(np.abs(s - d) / np.where(d > 0, d, 1)) < 1e-12
 
 
+def test_the_tolerance_judged_on_the_study_outputs_holds_for_them(monkeypatch):
+    """vibration-15min as the study runs it: the tolerance judged on the core
+    variances its outputs are read from (covins.covariance.outputs.core_rows:
+    all but the vertical velocity). Against every term at every output
+    (whole seconds over 150 s), every study output's sigma agrees within
+    5e-7 (1e-6 of its variance; measured 1.3e-7, the horizontal velocities
+    at 18 s) and every judged core variance within 1e-6; the vertical
+    velocity, not judged, leaves out more than that (the terms stop after
+    17 s instead of 96 s: measured 9.6e-5 at 26 s)."""
+    from covins.covariance.outputs import core_rows, output_sigma
+
+    study = load_study("vibration-15min")
+    rows = core_rows(study.outputs, study.model)
+    assert study.model.layout.index("core.vel_u") not in rows and rows.size == 8
+    times = np.arange(0.0, 151.0)
+    kw = dict(max_step=study.max_step, max_angle=study.max_angle, budget=False)
+    judged = propagate(study.model, study.flight, times, judge_rows=rows, **kw)
+    _with_tolerance(monkeypatch, 0.0)
+    every = propagate(study.model, study.flight, times, **kw)
+    for name in study.outputs:
+        a, b = output_sigma(judged, name)[1:], output_sigma(every, name)[1:]
+        assert np.max(np.abs(a / b - 1)) < 5e-7, name
+    d = np.diagonal(judged.core_cov, axis1=1, axis2=2)[1:]
+    e = np.diagonal(every.core_cov, axis1=1, axis2=2)[1:]
+    gap = np.max(np.abs(d / e - 1), axis=0)
+    assert np.max(gap[rows]) < 1e-6, gap
+    assert gap[study.model.layout.index("core.vel_u")] > 1e-6, gap
+
+
 def test_every_source_of_the_full_model_with_vibration_adds_up():
     """c130a-total with the C-130A's vibration (uniform phases): every
     SIGN-III source, the asymmetric gyro scale factors among them (each acts
@@ -180,10 +209,10 @@ def test_every_source_of_the_full_model_with_vibration_adds_up():
 
 @pytest.mark.skipif(oo.njit is None, reason="numba not installed: the numpy twins run")
 def test_compiled_group_kernels_equal_their_numpy_twins():
-    """The compiled W sums and quadratic form (with the phase-free bound)
-    against their numpy twins on random groups, conjugated entries and
-    zero-weight groups among them: within 1e-13 of each result's largest
-    element (summation order only)."""
+    """The compiled Y and W sums and the quadratic form (with the phase-free
+    bound) against their numpy twins on random groups, conjugated entries,
+    zero-weight groups and groups without carried terms among them: within
+    1e-13 of each result's largest element (summation order only)."""
     rng = np.random.default_rng(5)
     G, nc, P, R, L, n = 400, 9, 6, 30, 900, 20
     cplx = lambda *shape: rng.normal(size=shape) + 1j * rng.normal(size=shape)  # noqa: E731
@@ -191,13 +220,18 @@ def test_compiled_group_kernels_equal_their_numpy_twins():
     tone, row, group = rng.integers(0, P, L), rng.integers(0, R, L), rng.integers(0, G, L)
     flip = rng.random(L) < 0.5
     a1, a2 = rng.normal(size=(nc, 3)), rng.normal(size=(nc, 3))
+    T, Yt = cplx(R, 3), cplx(P, 3, nc)
     start = cplx(G, nc)                     # the sums add to what is there
-    Z = [start.copy(), start.copy()]
-    for w_sums, out in zip((oo._w_sums, oo._w_sums_numpy), Z):
-        w_sums(f, X, tone, row, inv, a1, a2, group, flip, out)
-    assert np.abs(Z[0] - Z[1]).max() <= 1e-13 * np.abs(Z[1]).max()
-    Zg, Cg, Z2 = cplx(G, nc), cplx(G, nc), cplx(G, nc)
-    Cg[: G // 2] = 0.0
+    for compiled, twin, args in ((oo._w_sums, oo._w_sums_numpy,
+                                  (f, X, tone, row, inv, a1, a2, group, flip,
+                                   rng.permutation(L))),
+                                 (oo._y_sums, oo._y_sums_numpy,
+                                  (T, Yt, group[:P * R], flip[:P * R], rng.permutation(P * R)))):
+        Z = [start.copy(), start.copy()]
+        compiled(*args, Z[0])
+        twin(*args, Z[1])
+        assert np.abs(Z[0] - Z[1]).max() <= 1e-13 * np.abs(Z[1]).max()
+    Zg, Cg, Z2 = cplx(G, nc), cplx(G // 2, nc), cplx(G, nc)
     Z2[::3] = 0.0
     weight = np.where(rng.random(G) < 0.1, 0.0, rng.random(G))
     column = rng.integers(0, n, G)

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["OUTPUTS", "Output", "output_names", "horizontal_covariance", "own_variance",
+__all__ = ["OUTPUTS", "Output", "output_names", "core_rows", "horizontal_covariance",
+           "own_variance",
            "circular_error_probable", "output_sigma", "output_budget"]
 
 
@@ -72,6 +73,20 @@ def resolve(name: str, model) -> Output:
         state = model.layout.state(name[6:])
         return Output(name, f"{state.name}", state.unit or "", "state", state.name)
     raise KeyError(name)
+
+
+def core_rows(names, model) -> np.ndarray:
+    """The core states whose variances the outputs ``names`` are read from:
+    a core state's own, latitude and longitude for the horizontal ones
+    (radial, CEP, CEP rate), none for a sensor state."""
+    layout, rows = model.layout, set()
+    for name in names:
+        out = resolve(name, model)
+        if out.kind != "state":
+            rows.update((layout.index("core.lat"), layout.index("core.lon")))
+        elif layout.index(out.state) < model.n_core:
+            rows.add(layout.index(out.state))
+    return np.array(sorted(rows), dtype=np.int64)
 
 
 def _distance_scale(result, scale: str) -> np.ndarray:

@@ -29,7 +29,8 @@ oscillatory terms (:mod:`covins.vibration.random_phase`), the slow state's
 start value (:mod:`covins.vibration.start_value`) and, at the first records,
 the oscillations at the output times (:mod:`covins.vibration.output_oscillations`:
 there the recursion runs record by record, so that its state at each is at
-hand, until those terms fall below ``OUTPUT_TERMS_TOL``).
+hand, until those terms fall below ``OUTPUT_TERMS_TOL`` of the core
+variances the caller reads, ``judge_rows``).
 """
 
 from __future__ import annotations
@@ -51,8 +52,8 @@ __all__ = ["CovarianceResult", "propagate", "internal_grid", "OUTPUT_TERMS_TOL"]
 
 #: Random phases: the oscillations at the output times (covins.vibration.output_oscillations)
 #: are formed until, for eight records in a row, none changes a core variance by more than
-#: this relative amount (1e-6: 5e-7 of a sigma); they do not accumulate, and fall off as the
-#: errors grow. None leaves them out.
+#: this relative amount (1e-6: 5e-7 of a sigma; of the variances in ``judge_rows``, by
+#: default all); they do not accumulate, and fall off as the errors grow. None leaves them out.
 OUTPUT_TERMS_TOL = 1e-6
 
 
@@ -211,7 +212,7 @@ def _in_full_layout(result: CovarianceResult, model: ErrorModel) -> CovarianceRe
 
 def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
               max_angle: float = 0.05, budget: bool = True, chunk: int = 1024,
-              progress=None, compiled: bool = True) -> CovarianceResult:
+              progress=None, compiled: bool = True, judge_rows=None) -> CovarianceResult:
     """Propagate the covariance of ``model`` along ``flight``, reporting at ``times``.
 
     Parameters
@@ -239,6 +240,13 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
         Called as progress(done_steps, total_steps).
     compiled : bool
         Use the numba kernel for the time recursion (False: its numpy twin).
+    judge_rows : sequence of int, optional
+        Random phases: the core states on whose variances the oscillations
+        at the output times are judged against ``OUTPUT_TERMS_TOL``
+        (:func:`covins.covariance.outputs.core_rows` of the outputs read;
+        default every core state). The other core variances and covariances
+        may then leave out more: at rest from zero errors, with the vertical
+        velocity left out, the terms stop after 17 s instead of 96 s.
 
     Returns
     -------
@@ -247,7 +255,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     live = _live_blocks(model)
     if live is not model:          # blocks that stay zero: left out, put back as zeros
         result = propagate(live, flight, times, max_step=max_step, max_angle=max_angle,
-                           budget=budget, chunk=chunk, progress=progress, compiled=compiled)
+                           budget=budget, chunk=chunk, progress=progress, compiled=compiled,
+                           judge_rows=judge_rows)
         return _in_full_layout(result, model)
     start_clock = _time.perf_counter()
     times = np.asarray(times, dtype=float)
@@ -384,7 +393,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
 
             window = OutputWindow(model, flight, terms, entries,
                                   np.einsum("k,kij->ij", maps[1], maps[0][:, :nc]),
-                                  sources if budget else None, single, OUTPUT_TERMS_TOL)
+                                  sources if budget else None, single, OUTPUT_TERMS_TOL,
+                                  np.arange(nc) if judge_rows is None else judge_rows)
         if record[0] == 0:          # output at t = 0: the initial state
             P00, at0_cc, _, at0_ss, _, at0_blocks, _, _, _ = base
             at0_cc, at0_ss = at0_cc[single], at0_ss[single]

@@ -105,6 +105,12 @@ class OutputOscillations:
         Each entry's group.
     carried_cuts, missing_cuts : tuple
         Where each part of the entries starts and ends.
+    carried_groups : int
+        The groups with carried entries are the first ``carried_groups``
+        (those of the start rest first).
+    missing_order : tuple
+        Each missing part's entries in the order of their groups (the sums
+        then write memory in order).
     monomial : ndarray (G, P) int8
         Each group's monomial (the first of its pair).
     column : ndarray (G,)
@@ -134,6 +140,8 @@ class OutputOscillations:
     missing_group: np.ndarray
     carried_cuts: tuple
     missing_cuts: tuple
+    carried_groups: int
+    missing_order: tuple
     monomial: np.ndarray
     column: np.ndarray
     zero: np.ndarray
@@ -203,13 +211,14 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     nC = sum(len(c) for c in carried_j)
     carried_cuts = tuple(np.cumsum([0] + [len(c) for c in carried_j]).tolist())
     at = slice(carried_cuts[2], carried_cuts[3])                  # the start rest, summed
-    is_rest = np.zeros(first.size, dtype=bool)
-    is_rest[group[at]] = True
-    order = np.concatenate([np.nonzero(is_rest)[0], np.nonzero(~is_rest)[0]])
+    rank = np.full(first.size, 2)                  # the rest's groups, other carried, the others
+    rank[group[:nC]] = 1
+    rank[group[at]] = 0
+    order = np.argsort(rank, kind="stable")
     renumber = np.empty_like(order)
-    renumber[order] = np.arange(order.size)                         # the rest's groups first
+    renumber[order] = np.arange(order.size)
     group, first = renumber[group], first[order]
-    rest_sum = np.zeros((int(is_rest.sum()), nc), dtype=complex)
+    rest_sum = np.zeros((int(np.sum(rank == 0)), nc), dtype=complex)
     np.add.at(rest_sum, group[at], np.where(flip[at, None], np.conj(rx), rx))
     carried_cuts = carried_cuts[:3]
     missing_cuts = tuple(np.cumsum([0] + [len(c) for c in missing_j]).tolist())
@@ -229,7 +238,9 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
                               np.asarray(sorted(v_columns), dtype=np.int64), tilt, w_live,
                               rest_sum, flip[:carried_cuts[2]], flip[nC:],
                               group[:carried_cuts[2]].copy(), group[nC:].copy(),
-                              carried_cuts, missing_cuts,
+                              carried_cuts, missing_cuts, int(np.sum(rank < 2)),
+                              tuple(np.argsort(group[nC + a:nC + b], kind="stable")
+                                    for a, b in zip(missing_cuts[:-1], missing_cuts[1:])),
                               gexp, cols[first], zero, (single_p, single_g, single_flip),
                               (pa, pb, gamma, q_column))
 
@@ -277,33 +288,61 @@ _group_sums = (njit(cache=True, nogil=True)(_group_sums_loop) if njit is not Non
                else _group_sums_numpy)
 
 
-def _w_sums_loop(f, X, tone, row, inv, a1, a2, group, flip, Z):
+def _y_sums_loop(T, Yt, group, flip, order, Z):
+    """The entries Y_p t_r (p-major: entry p N_r + r) summed into their groups,
+    Z[group[e]] += (Yt[p] t_r) (conjugated where flip[e]), with ``Yt``
+    (P, 3, n_c) Y_p on the tilt columns (or their conjugates), transposed,
+    and ``T`` (N_r, 3) the tilt rows t_r (the transients' or rho_m's); the
+    entries taken in ``order``."""
+    Nr, nc = T.shape[0], Yt.shape[2]
+    for e in order:
+        p, r = e // Nr, e % Nr
+        g = group[e]
+        t0, t1, t2 = T[r, 0], T[r, 1], T[r, 2]
+        for i in range(nc):
+            w = t0 * Yt[p, 0, i] + t1 * Yt[p, 1, i] + t2 * Yt[p, 2, i]
+            Z[g, i] += w.conjugate() if flip[e] else w
+
+
+def _y_sums_numpy(T, Yt, group, flip, order, Z):
+    _group_sums_numpy((T[None] @ Yt).reshape(-1, Yt.shape[2]), group, flip, Z)
+
+
+_y_sums = njit(cache=True, nogil=True)(_y_sums_loop) if njit is not None else _y_sums_numpy
+
+
+def _w_sums_loop(f, X, tone, row, inv, a1, a2, group, flip, order, Z):
     """The W entries summed into their groups, Z[group[l]] += w_l (conjugated
     where flip[l]), with c = f_p x X_r for the entry's tone p and tilt
     monomial r and iv = 1 / (j mu):
     w = A[:, vel] c iv^2 + (A^2)[:, vel] c iv^3, plus c iv on the velocity rows
-    (a1, a2: the velocity columns of A and A^2)."""
+    (a1, a2: the velocity columns of A and A^2), the entries taken in ``order``."""
     nc = a1.shape[0]
-    c = np.empty(3, dtype=np.complex128)
-    for e in range(tone.shape[0]):
+    c2, c3 = np.empty(3, dtype=np.complex128), np.empty(3, dtype=np.complex128)
+    for e in order:
         fp, x = f[tone[e]], X[row[e]]
-        c[0] = fp[1] * x[2] - fp[2] * x[1]
-        c[1] = fp[2] * x[0] - fp[0] * x[2]
-        c[2] = fp[0] * x[1] - fp[1] * x[0]
         iv = inv[e]
         iv2 = iv * iv
         iv3 = iv2 * iv
+        c0 = fp[1] * x[2] - fp[2] * x[1]
+        c1 = fp[2] * x[0] - fp[0] * x[2]
+        cz = fp[0] * x[1] - fp[1] * x[0]
+        c2[0], c2[1], c2[2] = c0 * iv2, c1 * iv2, cz * iv2
+        c3[0], c3[1], c3[2] = c0 * iv3, c1 * iv3, cz * iv3
         g = group[e]
         for i in range(nc):
-            w = 0j
-            for k in range(3):
-                w += (a1[i, k] * iv2 + a2[i, k] * iv3) * c[k]
-            if 3 <= i < 6:
-                w += c[i - 3] * iv
+            w = (a1[i, 0] * c2[0] + a1[i, 1] * c2[1] + a1[i, 2] * c2[2]
+                 + a2[i, 0] * c3[0] + a2[i, 1] * c3[1] + a2[i, 2] * c3[2])
+            if i == 3:
+                w += c0 * iv
+            elif i == 4:
+                w += c1 * iv
+            elif i == 5:
+                w += cz * iv
             Z[g, i] += w.conjugate() if flip[e] else w
 
 
-def _w_sums_numpy(f, X, tone, row, inv, a1, a2, group, flip, Z):
+def _w_sums_numpy(f, X, tone, row, inv, a1, a2, group, flip, order, Z):
     cross = np.cross(f[tone], X[row])                                    # (L, 3)
     iv = inv[:, None]
     w = (cross * iv**2) @ a1.T + (cross * iv**3) @ a2.T
@@ -322,18 +361,25 @@ def _form_loop(Z, Cg, Z2, weight, column, dP, per, per_ll, envelope):
     core variance: with E = Z - C and E' = E - Z2 it is
     |E'|^2 + 2 Re(Z2 E'^*) + 2 Re(C E^*), at most |E'|^2 + 2 |Z2| |E'| + 2 |C| |E|
     (the cross terms turn with the phasors of the parts at the tones'
-    frequencies)."""
+    frequencies). C is zero beyond its rows (the carried groups come first)."""
     G, nc = Z.shape
+    Gc = Cg.shape[0]
     for g in range(G):
         w = weight[g]
         if w == 0.0:
             continue
         j = column[g]
+        carried = g < Gc
         for i in range(nc):
-            zr, zi, cr, ci = Z[g, i].real, Z[g, i].imag, Cg[g, i].real, Cg[g, i].imag
-            for k in range(i + 1):
-                dP[i, k] += w * ((zr * Z[g, k].real + zi * Z[g, k].imag)
-                                 - (cr * Cg[g, k].real + ci * Cg[g, k].imag))
+            zr, zi = Z[g, i].real, Z[g, i].imag
+            cr, ci = (Cg[g, i].real, Cg[g, i].imag) if carried else (0.0, 0.0)
+            if carried:
+                for k in range(i + 1):
+                    dP[i, k] += w * ((zr * Z[g, k].real + zi * Z[g, k].imag)
+                                     - (cr * Cg[g, k].real + ci * Cg[g, k].imag))
+            else:
+                for k in range(i + 1):
+                    dP[i, k] += w * (zr * Z[g, k].real + zi * Z[g, k].imag)
             c2 = cr * cr + ci * ci
             per[j, i] += w * ((zr * zr + zi * zi) - c2)
             er, ei = zr - cr, zi - ci
@@ -346,11 +392,12 @@ def _form_loop(Z, Cg, Z2, weight, column, dP, per, per_ll, envelope):
             if c2 > 0.0:
                 v += 2 * np.sqrt(c2 * (er * er + ei * ei))
             envelope[i] += w * v
-        per_ll[j] += w * ((Z[g, 1].real * Z[g, 0].real + Z[g, 1].imag * Z[g, 0].imag)
-                          - (Cg[g, 1].real * Cg[g, 0].real + Cg[g, 1].imag * Cg[g, 0].imag))
+        cl = (Cg[g, 1].real * Cg[g, 0].real + Cg[g, 1].imag * Cg[g, 0].imag) if carried else 0.0
+        per_ll[j] += w * ((Z[g, 1].real * Z[g, 0].real + Z[g, 1].imag * Z[g, 0].imag) - cl)
 
 
 def _form_numpy(Z, Cg, Z2, weight, column, dP, per, per_ll, envelope):
+    Cg = np.concatenate([Cg, np.zeros((Z.shape[0] - Cg.shape[0], Z.shape[1]), dtype=complex)])
     w = weight[:, None]
     dP += np.tril((Z.T @ np.conj(w * Z) - Cg.T @ np.conj(w * Cg)).real)
     np.add.at(per, column, w * (np.abs(Z) ** 2 - np.abs(Cg) ** 2))
@@ -426,14 +473,14 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
     G = osc.column.size
     cut_c, cut_e = osc.carried_cuts, osc.missing_cuts
     C = np.zeros((cut_c[-1], nc), dtype=complex)
-    E = np.zeros((cut_e[4], nc), dtype=complex)                        # W: summed as formed
-    Nr, Nm = rc.size, osc.rho.shape[0]
-    P = Yt.shape[1]
     live_p = [np.nonzero(live)[0] for live in osc.w_live]       # the live (tone, monomial) pairs
     live_r = [np.nonzero(live)[1] for live in osc.w_live]
     inv = [1.0 / (1j * (nu[lp] + s * xh[lr])) for lp, lr, s in zip(live_p, live_r, (1, -1))]
-    w_at = [slice(cut_e[4 + i], cut_e[5 + i]) for i in range(2)]
-    Gr = osc.rest.shape[0]
+    at = [slice(cut_e[i], cut_e[i + 1]) for i in range(6)]
+    group = [osc.missing_group[a] for a in at]
+    flip = [osc.missing_flip[a] for a in at]
+    order = osc.missing_order
+    Gr, Gc = osc.rest.shape[0], osc.carried_groups
     dP, envelope = np.zeros((O, nc, nc)), np.zeros((O, nc))
     per, per_ll = np.zeros((O, n, nc)), np.zeros((O, n))
     for o in range(O):
@@ -441,29 +488,25 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         rho = osc.rho @ R[o]                                            # (Nm, nc)
         C[cut_c[0]:cut_c[1]] = (J[o][:, rc] * ra).T
         C[cut_c[1]:cut_c[2]] = rho[osc.rho_carried]
-        Cg = np.empty((G, nc), dtype=complex)
+        Cg = np.empty((Gc, nc), dtype=complex)
         np.matmul(osc.rest, phi0[o].T, out=Cg[:Gr])
         Cg[Gr:] = 0.0
         _group_sums(C, osc.carried_group, osc.carried_flip, Cg)
-        # missing: Y (its conjugate on -e_p) times the transients and rho_m; V
-        Ta = (transient[o][_ATT][:, rc] * ra).T                         # (Nr, 3)
-        np.matmul(Ta[None], YtT[o], out=E[cut_e[0]:cut_e[1]].reshape(P, Nr, nc))
-        np.matmul(Ta[None], np.conj(YtT[o]), out=E[cut_e[1]:cut_e[2]].reshape(P, Nr, nc))
-        np.matmul(np.ascontiguousarray(rho[:, _ATT])[None], YtT[o],
-                  out=E[cut_e[2]:cut_e[3]].reshape(P, Nm, nc))
-        E[cut_e[3]:cut_e[4]] = V[o][vp, :, vc] * vx[:, None]
-        # the Y_p rho_m part (random_state_terms) apart, for the bound below
+        # missing: the Y_p rho_m part (random_state_terms) apart, for the bound below
         Z2 = np.zeros((G, nc), dtype=complex)
-        e2 = slice(cut_e[2], cut_e[3])
-        _group_sums(E[e2], osc.missing_group[e2], osc.missing_flip[e2], Z2)
-        Z = Cg + Z2
-        for part in (slice(0, cut_e[2]), slice(cut_e[3], cut_e[4])):
-            _group_sums(E[part], osc.missing_group[part], osc.missing_flip[part], Z)
+        _y_sums(np.ascontiguousarray(rho[:, _ATT]), YtT[o], group[2], flip[2], order[2], Z2)
+        Z = Z2.copy()
+        Z[:Gc] += Cg
+        # Y (its conjugate on -e_p) times the transients; V
+        Ta = np.ascontiguousarray((transient[o][_ATT][:, rc] * ra).T)  # (Nr, 3)
+        _y_sums(Ta, YtT[o], group[0], flip[0], order[0], Z)
+        _y_sums(Ta, np.conj(YtT[o]), group[1], flip[1], order[1], Z)
+        _group_sums(V[o][vp, :, vc] * vx[:, None], group[3], flip[3], Z)
         # W: f_p x X^(+-) / (j mu)^q, Neumann sum in A
         Xo = X[o] * np.exp(1j * xh * times[o])[:, None]
         for i, Xs in enumerate((Xo, np.conj(Xo))):
-            _w_sums(np.ascontiguousarray(f[o]), np.ascontiguousarray(Xs), live_p[i], live_r[i], inv[i], a1[o], a2[o],
-                    osc.missing_group[w_at[i]], osc.missing_flip[w_at[i]], Z)
+            _w_sums(np.ascontiguousarray(f[o]), np.ascontiguousarray(Xs), live_p[i], live_r[i],
+                    inv[i], a1[o], a2[o], group[4 + i], flip[4 + i], order[4 + i], Z)
         # sum over the other groups of 2 Re[Z P Z^H - C P C^H], and the bound
         # on all but the Y_p rho_m part at any phase
         low = np.zeros((nc, nc))
@@ -474,7 +517,8 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         envelope[o] *= 2
         # the phase-free groups: D_0 = 2 Re E_0 against X_0 and itself
         if zg.size:
-            D = 2 * (Z[zg] - Cg[zg]).real                               # (Gz, nc)
+            E0 = Z[zg] - np.where((zg < Gc)[:, None], Cg[np.minimum(zg, Gc - 1)], 0.0)
+            D = 2 * E0.real                                             # (Gz, nc)
             col = osc.column[zg]
             px = p_x[o][:, col].T
             wz = sigma2[col][:, None]
@@ -483,7 +527,7 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
             np.add.at(per[o], col, 2 * D * px + wz * D**2)
             np.add.at(per_ll[o], col, D[:, 1] * px[:, 0] + D[:, 0] * px[:, 1]
                       + wz[:, 0] * D[:, 1] * D[:, 0])
-            E0 = np.abs(Z[zg] - Cg[zg])                                # |D| <= 2 |E_0|
+            E0 = np.abs(E0)                                             # |D| <= 2 |E_0|
             envelope[o] += np.sum(4 * E0 * np.abs(px) + 4 * wz * E0**2, axis=0)
         # Y_p X_0 against K_p = C_p + E_p on e_p: 2 Re(K v^T + v K^T), v = conj(Y_p) P_sx
         if sg.size:
@@ -589,6 +633,8 @@ class OutputWindow:
         The sources carried by the per-source kernel, in its order.
     tol : float
         The relative change of a core variance below which terms are left out.
+    rows : sequence of int
+        The core variances judged against ``tol``.
     """
 
     #: Records in a row below the tolerance that end a stage.
@@ -597,7 +643,7 @@ class OutputWindow:
     #: record either way; stage 2's terms are few small products per record).
     BATCH = (8, 32)
 
-    def __init__(self, model, flight, terms, entries, tbar, sources, single, tol):
+    def __init__(self, model, flight, terms, entries, tbar, sources, single, tol, rows):
         self.model, self.flight, self.phase_terms = model, flight, terms
         self.osc = output_oscillations(model, terms, entries.rest,
                                        v_columns(model, _generic_drive(model)))
@@ -611,6 +657,9 @@ class OutputWindow:
         self.snaps: dict = {}
         self.responses = None                  # (J at the chunk's start, ChunkResponses)
         self.stage, self.run, self.tol = 1, 0, tol
+        self.rows = np.asarray(rows, dtype=np.int64)
+        if self.rows.size and (self.rows.min() < 0 or self.rows.max() >= nc):
+            raise ValueError(f"judge_rows must be core state indices in [0, {nc}), got {rows}")
         self.single = single
         # each layout column's budget source (-1: none), and the random states'
         self.owner = None
@@ -658,7 +707,7 @@ class OutputWindow:
         (no sources without a budget).
 
         Record by record, in ``stage`` 1 every term; once ``RUN`` records in a
-        row would leave out less than ``tol`` of every core variance with only
+        row would leave out less than ``tol`` of every judged core variance with only
         the terms that keep growing with the random states
         (:func:`random_state_terms`, :func:`tilt_terms`), by a bound valid at
         any phase of the tones (the rest turns at their frequencies, so a
@@ -698,9 +747,9 @@ class OutputWindow:
         take = np.zeros(rows.size, dtype=int)  # 1: every term, 2: the growing ones, 0: none
         for b in range(rows.size):
             take[b] = self.stage if self.stage < 3 else 0
-            limit = self.tol * np.abs(total[b])
+            limit = self.tol * np.abs(total[b, self.rows])
             left = envelope[b] if self.stage == 1 else np.abs(np.diagonal(kept[b]))
-            self.run = self.run + 1 if np.all(left <= limit) else 0
+            self.run = self.run + 1 if np.all(left[self.rows] <= limit) else 0
             if self.stage < 3 and self.run == self.RUN:
                 self.stage, self.run = self.stage + 1, 0
         one, two = take == 1, take == 2
