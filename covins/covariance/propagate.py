@@ -148,7 +148,7 @@ def _initial_state(model: ErrorModel, maps, sources, start=None):
     """
     T, weights = maps                               # P0 and the sources share them
     nc, n = model.n_core, model.layout.size
-    sigma2_all = np.array([s.sigma0 ** 2 for s in model.layout.states])
+    sigma2_all = model.layout.initial_variances
     fluct, responses, entries = np.zeros((n, nc, nc)), None, None
     if start is not None:
         from covins.vibration.random_phase import random_phase_terms
@@ -392,7 +392,6 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
             from covins.vibration.output_oscillations import OutputWindow
 
             window = OutputWindow(model, flight, terms, entries,
-                                  np.einsum("k,kij->ij", maps[1], maps[0][:, :nc]),
                                   sources if budget else None, single, OUTPUT_TERMS_TOL,
                                   np.arange(nc) if judge_rows is None else judge_rows)
         if record[0] == 0:          # output at t = 0: the initial state

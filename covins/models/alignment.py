@@ -83,10 +83,6 @@ def alignment_map(model: ErrorModel, drive: Drive) -> np.ndarray:
     return T
 
 
-def _sources(model: ErrorModel) -> np.ndarray:
-    return np.array([s.sigma0**2 for s in model.layout.states])
-
-
 def alignment_maps(model: ErrorModel, traj) -> tuple[np.ndarray, np.ndarray]:
     """Alignment maps T_k and weights w_k with P0 = sum_k w_k T_k S T_k'.
 
@@ -123,7 +119,7 @@ def initial_covariance(model: ErrorModel, traj) -> np.ndarray:
 
 def covariance_from_maps(model: ErrorModel, T: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """P0 = sum_k w_k T_k diag(sigma0^2) T_k' from :func:`alignment_maps`."""
-    s = _sources(model)
+    s = model.layout.initial_variances
     return _symmetric(np.einsum("k,kij,j,klj->il", weights, T, s, T))
 
 

@@ -11,6 +11,8 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+import numpy as np
+
 from covins.errors import InputError
 
 __all__ = ["STATE_KINDS", "ErrorState", "StateLayout"]
@@ -110,6 +112,11 @@ class StateLayout:
     @property
     def size(self) -> int:
         return sum(len(states) for _, states in self.blocks)
+
+    @property
+    def initial_variances(self) -> np.ndarray:
+        """sigma0^2 of every state, in layout order (SI)."""
+        return np.array([s.sigma0 ** 2 for s in self.states])
 
     def __len__(self) -> int:
         return self.size

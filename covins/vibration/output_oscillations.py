@@ -229,7 +229,7 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     single_p = np.argmax(np.abs(gexp[single_g]), axis=1)
     single_flip = gexp[single_g, single_p] < 0          # stored as -e_p: conjugate
     lo, hi = nC + missing_cuts[2], nC + missing_cuts[3]                  # the Y_p rho_m
-    sigma2 = np.array([st.sigma0 ** 2 for st in model.layout.states])
+    sigma2 = model.layout.initial_variances
     pa, pb, gamma = _random_pairs(rho, group[lo:hi], flip[lo:hi], sigma2[cols[first]], P)
     q_column = np.array([j for j, _ in randoms.values()], dtype=np.int64)
     return OutputOscillations((rc, ra), rho, np.array(list(randoms), dtype=np.int64),
@@ -625,8 +625,7 @@ class OutputWindow:
         The random-phase model (with the core coupling), its flight and
         :func:`covins.vibration.random_phase.random_phase_terms`.
     entries : covins.vibration.start_value.StartEntries
-    tbar : ndarray (n_c, n)
-        The alignment maps' mean (P_sx of the initial core errors).
+        With the alignment maps' mean ``tbar`` (P_sx of the initial core errors).
     sources : tuple of Source
         The budget's sources (None without a budget).
     single : ndarray
@@ -643,15 +642,15 @@ class OutputWindow:
     #: record either way; stage 2's terms are few small products per record).
     BATCH = (8, 32)
 
-    def __init__(self, model, flight, terms, entries, tbar, sources, single, tol, rows):
+    def __init__(self, model, flight, terms, entries, sources, single, tol, rows):
         self.model, self.flight, self.phase_terms = model, flight, terms
         self.osc = output_oscillations(model, terms, entries.rest,
                                        v_columns(model, _generic_drive(model)))
         nc, n = model.n_core, model.layout.size
         self.M = terms.n_columns
         self.phi0 = np.eye(nc)
-        self.tbar = tbar
-        self.sigma2 = np.array([s.sigma0 ** 2 for s in model.layout.states])
+        self.tbar = entries.tbar
+        self.sigma2 = model.layout.initial_variances
         self.randoms = self.osc.random_states
         self.plain = np.setdiff1d(np.arange(nc, n), self.randoms)
         self.snaps: dict = {}

@@ -99,6 +99,9 @@ class StartEntries:
     rest : tuple
         (exponents, columns, coefficients) of the monomials in the fluctuation
         that meet no carried term.
+    tbar : ndarray (n_c, n), optional
+        The alignment maps' weighted mean (their core rows): the initial
+        core errors' P_sx is Phi(t, 0) tbar sigma^2.
     """
 
     shift: np.ndarray
@@ -106,6 +109,7 @@ class StartEntries:
     regression: dict
     responses: np.ndarray
     rest: tuple = ()
+    tbar: np.ndarray | None = None
 
 
 def _unit(P: int, p: int, sign: int = 1) -> np.ndarray:
@@ -568,7 +572,7 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
         C[rows] = 0.0
 
     regression = {}
-    sigma2 = np.array([s.sigma0 ** 2 for s in model.layout.states])
+    sigma2 = model.layout.initial_variances
     if np.any(np.isin(list(start.random_states), reach)):
         # -Y0 T z_q would need z_q's polynomial too (as V0 has): the maps never
         # reach them (the vibration acts in flight only), so it is not built
@@ -591,4 +595,4 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
     responses = np.concatenate([J.real, J.imag], axis=1)
     live_rows = np.any(C != 0, axis=1)
     return StartEntries(shift, fluct, regression, responses,
-                        (exps[live_rows], cols[live_rows], C[live_rows]))
+                        (exps[live_rows], cols[live_rows], C[live_rows]), tbar)
