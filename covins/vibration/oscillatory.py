@@ -344,6 +344,15 @@ def _skew(v):
 _ATT, _VEL = slice(6, 9), slice(3, 6)
 
 
+def neumann_sum(a1, a2, x0, x1, x2, weights=(1, 1, 1)):
+    """The Neumann sum of L^{-1} on the velocity rows, x0 + A x1 + A^2 x2
+    (each x on the velocity rows, (..., 3, m); a1, a2 the velocity columns of
+    A and A^2, (..., n_c, 3)), with ``weights`` on the three terms: (..., n_c, m)."""
+    out = weights[1] * (a1 @ x1) + weights[2] * (a2 @ x2)
+    out[..., _VEL, :] += weights[0] * x0
+    return out
+
+
 def _tilt_terms(terms, A, w0):
     """X_k = L_k^{-1} b_k on the tilt rows, two Neumann terms:
     b_k / (j nu_k) + A b_k / (j nu_k)^2, b_k on its block's rows. The second
@@ -506,10 +515,8 @@ def oscillating_parts(model, drive, t, A, terms=None,
     Fq = [np.einsum("kni,k->ni", fpt, (1.0 / (1j * tone)) ** q).real for q in range(1, 5)]
     a1, a2 = np.ascontiguousarray(A[:, :, _VEL]), np.ascontiguousarray((A @ A)[:, :, _VEL])
 
-    def neumann(x0, x1, x2, weights=(1, 1, 1)):   # 2 [x0 + A x1 + A^2 x2], x real (velocity rows)
-        out = weights[1] * (a1 @ x1) + weights[2] * (a2 @ x2)
-        out[:, _VEL] += weights[0] * x0
-        return 2 * out
+    def neumann(x0, x1, x2, weights=(1, 1, 1)):   # 2 [x0 + A x1 + A^2 x2], x real
+        return 2 * neumann_sum(a1, a2, x0, x1, x2, weights)
 
     Y = np.zeros((n, nc, nc))
     Y[:, :, _ATT] = neumann(*(_skew(F) for F in Fq[:3]))

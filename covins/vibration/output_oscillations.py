@@ -57,7 +57,7 @@ from scipy import sparse
 
 from covins.models.core import core_dynamics
 from covins.vibration.start_value import (_groups, _keys, _random_states, _response_monomials,
-                                          _tilt_monomials, _tilt_spec, _tone_parts)
+                                          _tilt_monomials, _tilt_spec, _tone_parts, _w_entries)
 
 try:  # numba compiles the group sums; without it a numpy form runs
     from numba import njit
@@ -343,11 +343,7 @@ def _w_sums_loop(f, X, tone, row, inv, a1, a2, group, flip, order, Z):
 
 
 def _w_sums_numpy(f, X, tone, row, inv, a1, a2, group, flip, order, Z):
-    cross = np.cross(f[tone], X[row])                                    # (L, 3)
-    iv = inv[:, None]
-    w = (cross * iv**2) @ a1.T + (cross * iv**3) @ a2.T
-    w[:, _VEL] += cross * iv
-    _group_sums_numpy(w, group, flip, Z)
+    _group_sums_numpy(_w_entries(np.cross(f[tone], X[row]), inv, a1, a2), group, flip, Z)
 
 
 _w_sums = njit(cache=True, nogil=True)(_w_sums_loop) if njit is not None else _w_sums_numpy

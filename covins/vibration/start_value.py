@@ -127,7 +127,7 @@ def _tone_parts(model, drive, A, env):
         Y_p = N(f_p / (j nu)^(1..3)),  V_p = -N_(1, 2, 3)(f_p / (j nu)^(2..4), B),
 
     N the Neumann sum x0 + A x1 + A^2 x2 of [x .] (times B's tilt rows for V)."""
-    from covins.vibration.oscillatory import _skew
+    from covins.vibration.oscillatory import _skew, neumann_sum
 
     nu = 2 * np.pi * np.asarray(env.frequency, dtype=float)
     K = nu.size
@@ -148,13 +148,21 @@ def _tone_parts(model, drive, A, env):
             f[:, p] = c_sn[:, :, a] * (env.amplitude[a, l] / 2 * np.exp(jn * t))[:, None]
             h[p] = nu[l]
             x = [_skew(f[:, p] / jn**q) for q in range(1, 5)]
-            Y[:, p, :, _ATT] = a1 @ x[1] + a2 @ x[2]
-            Y[:, p, _VEL, _ATT] += x[0]
+            Y[:, p, :, _ATT] = neumann_sum(a1, a2, *x[:3])
             if cols.size:
-                v = 2 * (a1 @ (x[2] @ Bt)) + 3 * (a2 @ (x[3] @ Bt))
-                v[:, _VEL] += x[1] @ Bt
-                V[:, p][:, :, cols] = -v
+                V[:, p][:, :, cols] = -neumann_sum(a1, a2, *(xq @ Bt for xq in x[1:]),
+                                                   weights=(1, 2, 3))
     return f, h, Y, V
+
+
+def _w_entries(cross, inv, a1, a2):
+    """The W entries sum_q A^{q-1} c / (j mu)^q, q = 1..3, of the cross
+    products c = f_p x X (..., 3) with inv = 1 / (j mu) (...), a1, a2 the
+    velocity columns of A and A^2: (..., n_c)."""
+    iv = inv[..., None]
+    w = (cross * iv**2) @ a1.T + (cross * iv**3) @ a2.T
+    w[..., _VEL] += cross * iv
+    return w
 
 
 def _tilt_monomials(model, drive, A, env, spec=None):
@@ -466,10 +474,7 @@ def start_value(model, flight, terms) -> StartValue | None:
             mu = nu_p[:, None] + sign * xh[None, :]                          # (P, R)
             ok = np.abs(mu) > 1e-9 * nu_p.max()         # mu = 0: the sculling drift
             inv = np.where(ok, 1.0 / (1j * np.where(ok, mu, 1.0)), 0.0)
-            cross = np.cross(f[:, None, :], Xs[None, :, :])                   # (P, R, 3)
-            S = [cross * (inv ** q)[..., None] for q in (1, 2, 3)]
-            w = S[1] @ a1.T + S[2] @ a2.T
-            w[..., _VEL] += S[0]
+            w = _w_entries(np.cross(f[:, None, :], Xs[None, :, :]), inv, a1, a2)   # (P, R, nc)
             parts_e.append((np.eye(P, dtype=np.int8)[:, None, :] + sign * xe[None]).reshape(-1, P))
             parts_c.append(np.broadcast_to(xc, (P, xc.size)).reshape(-1))
             parts_x.append(-w.reshape(-1, nc))
