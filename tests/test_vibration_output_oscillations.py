@@ -190,6 +190,34 @@ def test_the_tolerance_judged_on_the_study_outputs_holds_for_them(monkeypatch):
     assert gap[study.model.layout.index("core.vel_u")] > 1e-6, gap
 
 
+def test_a_ground_alignment_over_a_uniform_heading_matches_the_full_phase_average():
+    """At rest after a ground alignment over a uniform heading (gyro drift,
+    accelerometer bias and g^2 sources, one tone per axis), uniform phases
+    against the exact phase average of 125 fixed-phase runs
+    (tests/test_vibration_sculling.py): every core variance at 1, 5 and 20 s
+    within 1e-12 (measured 4.2e-15), and the budget adds up to 1e-12. The
+    start's -Y_p(0) (T_k - tbar) x_o, the maps' spread folded into the
+    fluctuation, meets Y_p(t) Phi T_k x_o at the output times (StartEntries.spread);
+    without that cross term the north velocity was 8.3e-3 off (an
+    independent review had found 3.8e-9 of it on c130a-total's sources,
+    where the other initial errors dominate)."""
+    from test_vibration_sculling import _cube
+
+    study = load_study("vibration-15min", [
+        'mission.alignment="ground"', 'mission.alignment_heading="uniform"',
+        'sources.only=["gyro drift", "accelerometer bias", "gyro g^2-sensitivity"]'])
+    base, flight = _bare(study.model), study.flight
+    env = dataclasses.replace(one_tone_environment(), phase=None)
+    times = np.array([1.0, 5.0, 20.0])
+    average = sum(propagate(with_vibration(base, dataclasses.replace(env, phase=phases), "fixed"),
+                            flight, times, budget=False).core_cov for phases in _cube(5)) / 125
+    ours = propagate(with_vibration(base, env, "uniform"), flight, times)
+    got = np.diagonal(ours.core_cov, axis1=1, axis2=2)
+    want = np.diagonal(average, axis1=1, axis2=2)
+    assert np.max(np.abs(got / want - 1)) < 1e-12
+    assert np.max(np.abs(ours.source_core_var.sum(axis=1) / got - 1)) < 1e-12
+
+
 def test_every_source_of_the_full_model_with_vibration_adds_up():
     """c130a-total with the C-130A's vibration (uniform phases): every
     SIGN-III source, the asymmetric gyro scale factors among them (each acts

@@ -19,11 +19,16 @@ variances, the output-time oscillations add
 
     dP = sum_{n != 0} 2 Re[(C_n + E_n) P (C_n + E_n)^H - C_n P C_n^H]
          + D_0 P_sx^T + P_sx D_0^T + D_0 P D_0^T,          D_0 = 2 Re E_0,
-         + sum_p 2 Re[K_p P_sx^T Y_p^H + Y_p P_sx K_p^H + Y_p P_00 Y_p^H],
+         + sum_p 2 Re[K_p P_sx^T Y_p^H + Y_p P_sx K_p^H + Y_p P_00 Y_p^H]
+         - sum_p 2 Re[Y_p Phi S Y_p(0)^H Phi^T + Phi Y_p(0) S Phi^T Y_p^H],
 
-K_p = C_p + E_p on the single monomial e_p (the last line is Y_p X_0), with
-P_sx = E[X_0 x_o^T] (the recursion's P_cs; Phi(t, 0) T_c sigma^2 for the
-initial core errors) and P_00 = Cov(X_0) (P_cc less R_q R_q^T Var z_q).
+K_p = C_p + E_p on the single monomial e_p (the second line is Y_p X_0), with
+P_sx = E[X_0 x_o^T] (the recursion's P_cs; Phi(t, 0) tbar sigma^2 for the
+initial core errors, tbar the alignment maps' mean) and P_00 = Cov(X_0)
+(P_cc less R_q R_q^T Var z_q). The last line is Y_p X_0 against the
+start's -Y_p(0) (T_k - tbar) x_o, which the start value folds into the
+fluctuation: S = sum_i sigma_i^2 (E_k t_ki t_ki' - tbar_i tbar_i') the maps'
+spread, Phi = Phi(t, 0).
 The carried terms: the responses' J_c amp (oscillation and transient), the
 random states' rho_m = sum_q p_q,m R_q, the start rest Phi(t, 0) c; the
 missing ones: Y_p (and its conjugate on -e_p) times the transients and
@@ -415,7 +420,7 @@ def v_columns(model, drive) -> np.ndarray:
 
 
 def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_x, R,
-                 sigma2, phi0, points=None):
+                 sigma2, phi0, points=None, spread=()):
     """The output-time oscillations' covariance at a batch of O outputs.
 
     Parameters
@@ -435,6 +440,11 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         The core transition Phi(t, 0) (the start rest's propagation).
     points : tuple, optional
         (drive, A, _tone_parts(...)) at ``times``, if at hand (:func:`_points`).
+    spread : tuple, optional
+        The alignment maps' spread, :attr:`covins.vibration.start_value.StartEntries.spread`:
+        the start's -Y_p(0) (T_k - tbar) x_o on e_p meets Y_p(t) Phi(t, 0) T_k x_o,
+        which adds M + M^T, M = -2 Re sum_p Y_p(t) Phi(t, 0) sum_i sigma_i^2 S_i
+        Y_p(0)^H Phi(t, 0)^T (each column i its own share).
 
     Returns
     -------
@@ -535,6 +545,17 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
             np.add.at(per[o], col, 4 * (K * v).real)
             np.add.at(per_ll[o], col, 2 * (K[:, 1] * v[:, 0] + K[:, 0] * v[:, 1]).real)
             envelope[o] += np.sum(4 * np.abs(K) * np.abs(v), axis=0)
+        # the maps' spread: Y_p(t) Phi T_k x_o against the start's -Phi Y_p(0) (T_k - tbar) x_o
+        if len(spread) and spread[0].size:
+            cols, S, Y0 = spread
+            H = phi0[o][_ATT] @ S[:, :, _ATT]                                # (R, 3, 3)
+            inner = np.einsum("pak,ikl,pbl->iab", Yt[o], H, np.conj(Y0[:, :, _ATT]))
+            M = -2 * (inner @ phi0[o].T).real                                # (R, nc, nc)
+            M = M + np.swapaxes(M, 1, 2)
+            dP[o] += M.sum(axis=0)
+            per[o][cols] += np.diagonal(M, axis1=1, axis2=2)
+            per_ll[o][cols] += M[:, 1, 0]
+            envelope[o] += np.abs(np.diagonal(M, axis1=1, axis2=2)).sum(axis=0)
     return dP, per, per_ll, Yt, envelope
 
 
@@ -645,7 +666,7 @@ class OutputWindow:
         nc, n = model.n_core, model.layout.size
         self.M = terms.n_columns
         self.phi0 = np.eye(nc)
-        self.tbar = entries.tbar
+        self.tbar, self.spread = entries.tbar, entries.spread
         self.sigma2 = model.layout.initial_variances
         self.randoms = self.osc.random_states
         self.plain = np.setdiff1d(np.arange(nc, n), self.randoms)
@@ -737,7 +758,7 @@ class OutputWindow:
             p_x[:, :, :nc] = phi0 @ self.tbar[:, :nc] * self.sigma2[:nc]
             full, per_f, ll_f, _, envelope = output_terms(self.osc, self.model, self.flight,
                                                           times, J, tr, p_x, R, self.sigma2,
-                                                          phi0, points)
+                                                          phi0, points, self.spread)
             full = full + tilt
         take = np.zeros(rows.size, dtype=int)  # 1: every term, 2: the growing ones, 0: none
         for b in range(rows.size):

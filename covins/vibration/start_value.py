@@ -102,6 +102,12 @@ class StartEntries:
     tbar : ndarray (n_c, n), optional
         The alignment maps' weighted mean (their core rows): the initial
         core errors' P_sx is Phi(t, 0) tbar sigma^2.
+    spread : tuple, optional
+        The maps' spread where it reaches: the layout columns i, sigma_i^2 S_i
+        (S_i = sum_k w_k t_ki t_ki' - tbar_i tbar_i', (R, n_c, n_c)) and Y_p
+        at the start (P, n_c, n_c): the start's -Y_p (T_k - tbar) x_o, folded
+        into the fluctuation, meets Y_p(t) Phi T_k x_o at the output times
+        (:func:`covins.vibration.output_oscillations.output_terms`).
     """
 
     shift: np.ndarray
@@ -110,6 +116,7 @@ class StartEntries:
     responses: np.ndarray
     rest: tuple = ()
     tbar: np.ndarray | None = None
+    spread: tuple = ()
 
 
 def _unit(P: int, p: int, sign: int = 1) -> np.ndarray:
@@ -600,4 +607,5 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
     responses = np.concatenate([J.real, J.imag], axis=1)
     live_rows = np.any(C != 0, axis=1)
     return StartEntries(shift, fluct, regression, responses,
-                        (exps[live_rows], cols[live_rows], C[live_rows]), tbar)
+                        (exps[live_rows], cols[live_rows], C[live_rows]), tbar,
+                        (reach, sigma2[reach, None, None] * spread[reach], start.tone_y))
