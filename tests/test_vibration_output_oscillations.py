@@ -218,6 +218,50 @@ def test_a_ground_alignment_over_a_uniform_heading_matches_the_full_phase_averag
     assert np.max(np.abs(ours.source_core_var.sum(axis=1) / got - 1)) < 1e-12
 
 
+@pytest.mark.parametrize("sigma0, noise", [(0.0, 1e4), (1.0, 1e4)],
+                         ids=["random walk from zero", "random walk from SIGN-III sigma"])
+def test_noise_driven_sensor_states_match_the_full_phase_average(sigma0, noise):
+    """At rest with the gyro drifts (random walks, on whose columns V has
+    entries, their noise 1e4 times SIGN-III's, their initial sigma as given
+    or zero) and the g^2 sources, one tone per axis: uniform phases against
+    the exact phase average of 125 fixed-phase runs (fixed phases carry the
+    noise through (I + Y1) and Z1 in the step): every core variance at 1, 5
+    and 20 s within 1e-12, and each drift source's share (initial and noise)
+    within 1e-12 of the total. The terms of s_j(t) = s_j(0) + n_j(t) at the
+    output times weigh with Var s_j(t) and meet X_0 through E[X_0 s_j(t)],
+    the carried ones through s_j(0) and E[X_0 s_j(0)]. With sigma0^2 as the
+    weight and P_sx for both, the random walk from zero was 5.9e-2 off in the
+    altitude (its budget 5.6e-2 short), from SIGN-III's sigma 2.2e-4
+    (measured now: 1.6e-14 and 1.1e-15; the shares 2e-15)."""
+    from test_vibration_sculling import _cube
+
+    study = load_study("vibration-15min", ['sources.only=["gyro drift", "gyro g^2-sensitivity"]'])
+    base = _bare(study.model)
+    base = dataclasses.replace(base, blocks=tuple(
+        dataclasses.replace(b, states=tuple(dataclasses.replace(
+            st, sigma0=st.sigma0 * sigma0, noise=st.noise * noise) for st in b.states))
+        if b.name == "gyro_drift" else b for b in base.blocks))
+    env = dataclasses.replace(one_tone_environment(), phase=None)
+    times = np.array([1.0, 5.0, 20.0])
+    cov, shares, last = 0.0, 0.0, None
+    for phases in _cube(5):
+        last = propagate(with_vibration(base, dataclasses.replace(env, phase=phases), "fixed"),
+                         study.flight, times)
+        cov, shares = cov + last.core_cov, shares + last.source_core_var
+    ours = propagate(with_vibration(base, env, "uniform"), study.flight, times)
+    got = np.diagonal(ours.core_cov, axis1=1, axis2=2)
+    want = np.diagonal(cov / 125, axis1=1, axis2=2)
+    assert np.max(np.abs(got / want - 1)) < 1e-12
+    assert np.max(np.abs(ours.source_core_var.sum(axis=1) / got - 1)) < 1e-12
+    names = [src.name for src in ours.sources]
+    drift = [(names.index(src.name), i) for i, src in enumerate(last.sources)
+             if src.name.startswith("gyro_drift")]
+    assert len(drift) == (6 if sigma0 else 3)
+    for j, i in drift:
+        gap = np.abs(ours.source_core_var[:, j] - shares[:, i] / 125) / got
+        assert np.max(gap) < 1e-12, (names[j], np.max(gap))
+
+
 def test_every_source_of_the_full_model_with_vibration_adds_up():
     """c130a-total with the C-130A's vibration (uniform phases): every
     SIGN-III source, the asymmetric gyro scale factors among them (each acts

@@ -393,7 +393,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
 
             window = OutputWindow(model, flight, terms, entries,
                                   sources if budget else None, single, OUTPUT_TERMS_TOL,
-                                  np.arange(nc) if judge_rows is None else judge_rows)
+                                  np.arange(nc) if judge_rows is None else judge_rows, p_cs)
         if record[0] == 0:          # output at t = 0: the initial state
             P00, at0_cc, _, at0_ss, _, at0_blocks, _, _, _ = base
             at0_cc, at0_ss = at0_cc[single], at0_ss[single]
@@ -446,7 +446,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
                 # random phases: the oscillations at the outputs while they matter
                 batch = range(done, min(sel.size, done + window.batch_size()))
                 for r in batch:
-                    window.advance_to(ops.phi_a, at, local[r] + 1)
+                    window.advance_to(ops, at, local[r] + 1)
                     run(at, local[r] + 1, r, r + 1)
                     at = local[r] + 1
                     window.snapshot(r, p_cc, p_cs, p_ss, src if budget else None,
@@ -463,7 +463,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
                 if window.stage == 3:
                     window = None                         # below the tolerance: done
             if window is not None:
-                window.advance_to(ops.phi_a, at, hi - lo)
+                window.advance_to(ops, at, hi - lo)
             run(at, hi - lo, done, sel.size)
             if terms is not None:
                 rec_cc += dP

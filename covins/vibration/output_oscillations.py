@@ -60,6 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
+from covins.covariance.sources import has_noise
 from covins.models.core import core_dynamics
 from covins.vibration.start_value import (_groups, _keys, _random_states, _response_monomials,
                                           _tilt_monomials, _tilt_spec, _tone_parts, _w_entries)
@@ -420,7 +421,7 @@ def v_columns(model, drive) -> np.ndarray:
 
 
 def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_x, R,
-                 sigma2, phi0, points=None, spread=()):
+                 sigma2, phi0, points=None, spread=(), noisy=None):
     """The output-time oscillations' covariance at a batch of O outputs.
 
     Parameters
@@ -445,6 +446,15 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         the start's -Y_p(0) (T_k - tbar) x_o on e_p meets Y_p(t) Phi(t, 0) T_k x_o,
         which adds M + M^T, M = -2 Re sum_p Y_p(t) Phi(t, 0) sum_i sigma_i^2 S_i
         Y_p(0)^H Phi(t, 0)^T (each column i its own share).
+    noisy : tuple, optional
+        The sensor states driven by noise, s_j(t) = d s_j(0) + n_j(t): their
+        layout columns (k,), Var s_j(t) and d (O, k), and E[X_0 s_j(0)]
+        (O, n_c, k). The carried terms are in s_j(0), the missing ones in
+        s_j(t), so on their groups w (|Z|^2 - |C|^2) becomes
+        Var s_j(t) |E|^2 + d sigma_j^2 2 Re(C E^*), and Y_p X_0 meets the
+        carried single terms through E[X_0 s_j(0)], the missing ones through
+        P_sx = E[X_0 s_j(t)]; what n_j adds, (Var s_j(t) - d^2 sigma_j^2) |E|^2
+        and E against P_sx - d E[X_0 s_j(0)], is the noise's share.
 
     Returns
     -------
@@ -461,6 +471,8 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         variance, whatever the tones' phases at the output (parts of the
         terms turn at the tones' frequencies, so a record may fall where they
         nearly cancel).
+    per_noise, per_noise_latlon : ndarray (O, n, n_c), (O, n)
+        The noise's shares of the noise-driven columns.
     """
     env = model.vibration_random
     nc, O, n = model.n_core, times.size, sigma2.size
@@ -474,6 +486,15 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
     rc, ra = osc.response
     vp, vc, vx = osc.v_entries
     weight = np.where(osc.zero, 0.0, sigma2[osc.column])                 # phase-free apart
+    var_now = np.broadcast_to(sigma2, (O, n)).copy()         # Var s_j(t), Cov(s_j(0), s_j(t))
+    cov_0t = var_now.copy()
+    if noisy is not None and noisy[0].size:
+        var_now[:, noisy[0]], cov_0t[:, noisy[0]] = noisy[1], noisy[2] * sigma2[noisy[0]]
+        ng = np.nonzero(np.isin(osc.column, noisy[0]) & ~osc.zero)[0]   # apart from the pass
+        weight[ng] = 0.0
+    else:
+        ng = np.zeros(0, dtype=np.int64)
+    per_noise, ll_noise = np.zeros((O, n, nc)), np.zeros((O, n))
     zg = np.nonzero(osc.zero)[0]
     sp, sg, sf = osc.single
     G = osc.column.size
@@ -521,30 +542,69 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         per[o] *= 2
         per_ll[o] *= 2
         envelope[o] *= 2
+        # the noise-driven columns' groups: Var s(t) |E|^2 + Cov(s(0), s(t)) 2 Re(C E^*)
+        if ng.size:
+            Cn = np.where((ng < Gc)[:, None], Cg[np.minimum(ng, Gc - 1)], 0.0)
+            En = Z[ng] - Cn
+            col = osc.column[ng]
+            wE, wC = var_now[o][col][:, None], cov_0t[o][col][:, None]
+            s2 = sigma2[col][:, None]
+            w0 = np.where(s2 > 0, wC**2 / np.where(s2 > 0, s2, 1.0), 0.0)   # d^2 sigma^2
+            cross = Cn.T @ np.conj(wC * En)
+            dP[o] += 2 * (En.T @ np.conj(wE * En) + cross + cross.conj().T).real
+            e2, ce = np.abs(En)**2, (Cn * np.conj(En)).real
+            np.add.at(per[o], col, 2 * (w0 * e2 + 2 * wC * ce))
+            np.add.at(per_noise[o], col, 2 * (wE - w0) * e2)
+            e10 = (En[:, 1] * np.conj(En[:, 0])).real
+            c10 = (Cn[:, 1] * np.conj(En[:, 0]) + En[:, 1] * np.conj(Cn[:, 0])).real
+            np.add.at(per_ll[o], col, 2 * (w0[:, 0] * e10 + wC[:, 0] * c10))
+            np.add.at(ll_noise[o], col, 2 * (wE - w0)[:, 0] * e10)
+            envelope[o] += 2 * np.sum(wE * e2 + 2 * wC * np.abs(Cn) * np.abs(En), axis=0)
         # the phase-free groups: D_0 = 2 Re E_0 against X_0 and itself
         if zg.size:
             E0 = Z[zg] - np.where((zg < Gc)[:, None], Cg[np.minimum(zg, Gc - 1)], 0.0)
             D = 2 * E0.real                                             # (Gz, nc)
             col = osc.column[zg]
             px = p_x[o][:, col].T
-            wz = sigma2[col][:, None]
+            wz = var_now[o][col][:, None]                                # Var s_j(t)
+            s2 = sigma2[col][:, None]
+            w0 = np.where(s2 > 0, cov_0t[o][col][:, None]**2 / np.where(s2 > 0, s2, 1.0), 0.0)
             cross = D.T @ px
             dP[o] += cross + cross.T + D.T @ (wz * D)
-            np.add.at(per[o], col, 2 * D * px + wz * D**2)
+            np.add.at(per[o], col, 2 * D * px + w0 * D**2)
+            np.add.at(per_noise[o], col, (wz - w0) * D**2)
             np.add.at(per_ll[o], col, D[:, 1] * px[:, 0] + D[:, 0] * px[:, 1]
-                      + wz[:, 0] * D[:, 1] * D[:, 0])
+                      + w0[:, 0] * D[:, 1] * D[:, 0])
+            np.add.at(ll_noise[o], col, (wz - w0)[:, 0] * D[:, 1] * D[:, 0])
             E0 = np.abs(E0)                                             # |D| <= 2 |E_0|
             envelope[o] += np.sum(4 * E0 * np.abs(px) + 4 * wz * E0**2, axis=0)
         # Y_p X_0 against K_p = C_p + E_p on e_p: 2 Re(K v^T + v K^T), v = conj(Y_p) P_sx
         if sg.size:
-            K = np.where(sf[:, None], np.conj(Z[sg]), Z[sg])
             col = osc.column[sg]
-            v = np.einsum("sik,ks->si", np.conj(Y[o][sp]), p_x[o][:, col])
-            cross = K.T @ v
+            Ks = np.where((sg < Gc)[:, None], Cg[np.minimum(sg, Gc - 1)], 0.0)   # carried
+            Ks = np.stack([Ks, Z[sg] - Ks])                                # (carried, missing)
+            Ks = np.where(sf[None, :, None], np.conj(Ks), Ks)
+            # v = conj(Y_p) P_sx; the carried part against E[X_0 s(0)] (noise-driven states)
+            cY = np.conj(Y[o][sp])
+            v = np.einsum("sik,ks->si", cY, p_x[o][:, col])
+            v0, vn = v.copy(), np.zeros_like(v)
+            if noisy is not None and noisy[0].size:
+                at = np.searchsorted(noisy[0], col)
+                hit = (at < noisy[0].size) & (noisy[0][np.minimum(at, noisy[0].size - 1)] == col)
+                if np.any(hit):
+                    v0[hit] = np.einsum("sik,ks->si", cY[hit], noisy[3][o][:, at[hit]])
+                    vn[hit] = v[hit] - noisy[2][o][at[hit]][:, None] * v0[hit]
+            cross = Ks[0].T @ v0 + Ks[1].T @ v
             dP[o] += 2 * (cross + cross.T).real
-            np.add.at(per[o], col, 4 * (K * v).real)
-            np.add.at(per_ll[o], col, 2 * (K[:, 1] * v[:, 0] + K[:, 0] * v[:, 1]).real)
-            envelope[o] += np.sum(4 * np.abs(K) * np.abs(v), axis=0)
+            np.add.at(per[o], col, 4 * (Ks[0] * v0 + Ks[1] * (v - vn)).real)
+            np.add.at(per_noise[o], col, 4 * (Ks[1] * vn).real)
+            vo = v - vn
+            np.add.at(per_ll[o], col, 2 * (Ks[0][:, 1] * v0[:, 0] + Ks[0][:, 0] * v0[:, 1]
+                                           + Ks[1][:, 1] * vo[:, 0] + Ks[1][:, 0] * vo[:, 1]).real)
+            np.add.at(ll_noise[o], col, 2 * (Ks[1][:, 1] * vn[:, 0]
+                                             + Ks[1][:, 0] * vn[:, 1]).real)
+            envelope[o] += np.sum(4 * (np.abs(Ks[0]) * np.abs(v0) + np.abs(Ks[1]) * np.abs(v)),
+                                  axis=0)
         # the maps' spread: Y_p(t) Phi T_k x_o against the start's -Phi Y_p(0) (T_k - tbar) x_o
         if len(spread) and spread[0].size:
             cols, S, Y0 = spread
@@ -556,7 +616,7 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
             per[o][cols] += np.diagonal(M, axis1=1, axis2=2)
             per_ll[o][cols] += M[:, 1, 0]
             envelope[o] += np.abs(np.diagonal(M, axis1=1, axis2=2)).sum(axis=0)
-    return dP, per, per_ll, Yt, envelope
+    return dP, per, per_ll, Yt, envelope, per_noise, ll_noise
 
 
 def _points(model, flight, times):
@@ -651,6 +711,8 @@ class OutputWindow:
         The relative change of a core variance below which terms are left out.
     rows : sequence of int
         The core variances judged against ``tol``.
+    p_cs : ndarray (n_c, n_s)
+        The recursion's initial P_cs (E[X_0 s(0)] of the noise-driven states).
     """
 
     #: Records in a row below the tolerance that end a stage.
@@ -659,7 +721,7 @@ class OutputWindow:
     #: record either way; stage 2's terms are few small products per record).
     BATCH = (8, 32)
 
-    def __init__(self, model, flight, terms, entries, sources, single, tol, rows):
+    def __init__(self, model, flight, terms, entries, sources, single, tol, rows, p_cs):
         self.model, self.flight, self.phase_terms = model, flight, terms
         self.osc = output_oscillations(model, terms, entries.rest,
                                        v_columns(model, _generic_drive(model)))
@@ -670,6 +732,11 @@ class OutputWindow:
         self.sigma2 = model.layout.initial_variances
         self.randoms = self.osc.random_states
         self.plain = np.setdiff1d(np.arange(nc, n), self.randoms)
+        self.decay = np.ones(n - nc)
+        # the sensor states driven by noise: s_j(t) = d s_j(0) + n_j(t)
+        self.noisy = np.array([j for j in self.plain if has_noise(model.layout.states[j])],
+                              dtype=np.int64)
+        self.c0 = p_cs[:, self.noisy - nc].copy()          # E[X_0(t) s(0)] of those states
         self.snaps: dict = {}
         self.responses = None                  # (J at the chunk's start, ChunkResponses)
         self.stage, self.run, self.tol = 1, 0, tol
@@ -680,17 +747,23 @@ class OutputWindow:
         # each layout column's budget source (-1: none), and the random states'
         self.owner = None
         if sources is not None:
-            self.owner = np.full(n, -1)
+            self.owner, self.noise_owner = np.full(n, -1), np.full(n, -1)
             for i, src in enumerate(sources):
                 if src.kind == "initial":
                     self.owner[src.index] = i
                 elif src.kind == "block":
                     self.owner[src.index:src.index + src.size] = i
+                elif src.kind == "noise":
+                    self.noise_owner[src.index] = i
+            # a noise-driven state without an initial sigma: every share its noise's
+            alone = (self.owner < 0) & (self.noise_owner >= 0)
+            self.owner[alone] = self.noise_owner[alone]
             self.n_sources = len(sources)
             self.blocks = [i for i, src in enumerate(sources) if src.kind == "block"]
-            has = self.owner >= 0                  # columns -> sources, as a matrix
-            self.onehot = np.zeros((self.n_sources, n))
-            self.onehot[self.owner[has], np.nonzero(has)[0]] = 1.0
+            self.onehot, self.onehot_noise = np.zeros((2, self.n_sources, n))  # columns -> sources
+            for onehot, owner in ((self.onehot, self.owner), (self.onehot_noise, self.noise_owner)):
+                has = owner >= 0
+                onehot[owner[has], np.nonzero(has)[0]] = 1.0
 
     def batch_size(self) -> int:
         """The records to form next: ``BATCH``, or within a run below the
@@ -698,10 +771,15 @@ class OutputWindow:
         stage would be formed with terms that stage no longer takes)."""
         return self.BATCH[self.stage - 1] if self.run == 0 else self.RUN - self.run
 
-    def advance_to(self, phi_a, a: int, b: int):
-        """Phi(t, 0) over the chunk's local steps a..b-1."""
-        for k in range(a, b):
-            self.phi0 = phi_a[k] @ self.phi0
+    def advance_to(self, ops, a: int, b: int):
+        """Phi(t, 0) and the sensor states' decay d(t, 0) over the chunk's local
+        steps a..b-1 (``ops``: their StepOperators)."""
+        s = self.noisy - self.model.n_core
+        for k in range(a, b):      # E[x+ s(0)] = a E[x s(0)] + b E[s s(0)], E[s s(0)] = d sigma^2
+            self.c0 = ops.phi_a[k] @ self.c0 + ops.phi_b[k][:, s] * (self.decay[s]
+                                                                      * self.sigma2[self.noisy])
+            self.phi0 = ops.phi_a[k] @ self.phi0
+            self.decay = self.decay * ops.phi_d[k]
 
     def snapshot(self, r: int, p_cc, p_cs, p_ss, src, block_state, compiled: bool):
         """The recursion's state after record r (and each source's core covariance)."""
@@ -714,7 +792,8 @@ class OutputWindow:
             own[self.single] = source_core_covariances(src, compiled)
             for i, state in zip(self.blocks, block_state):
                 own[i] = state[0]
-        self.snaps[r] = (p_cc.copy(), p_cs.copy(), p_ss.copy(), self.phi0.copy(), own)
+        self.snaps[r] = (p_cc.copy(), p_cs.copy(), p_ss.copy(), self.phi0.copy(), own,
+                         self.decay.copy(), self.c0.copy())
 
     def terms(self, times, batch, total):
         """The terms at the records ``batch`` (output ``times``; ``total`` (B, n_c)
@@ -737,6 +816,7 @@ class OutputWindow:
         rows = np.array(list(batch))
         snaps = [self.snaps.pop(r) for r in batch]
         p_cc, p_cs, p_ss, phi0 = (np.array([s[i] for s in snaps]) for i in range(4))
+        decay, c0 = np.array([s[5] for s in snaps]), np.array([s[6] for s in snaps])
         q = self.randoms - nc
         var = p_ss[:, q]
         R = np.swapaxes(p_cs[:, :, q], 1, 2) / np.where(var > 0, var, np.inf)[..., None]
@@ -748,6 +828,7 @@ class OutputWindow:
         tilt = tilt_terms(Yt, (p_cc - np.einsum("bqi,bq,bqk->bik", R, var, R))[:, _ATT, _ATT])
         kept = kept + tilt
         full, per_f, ll_f = kept, per_k, ll_k
+        per_n, ll_n = np.zeros_like(per_k), np.zeros_like(ll_k)
         if self.stage == 1:                    # and every other term
             J0, chunk = self.responses
             y, transient = responses_at_records(J0, self.phase_terms, chunk, rows)
@@ -756,9 +837,10 @@ class OutputWindow:
             p_x = np.zeros((rows.size, nc, n))
             p_x[:, :, self.plain] = p_cs[:, :, self.plain - nc]
             p_x[:, :, :nc] = phi0 @ self.tbar[:, :nc] * self.sigma2[:nc]
-            full, per_f, ll_f, _, envelope = output_terms(self.osc, self.model, self.flight,
-                                                          times, J, tr, p_x, R, self.sigma2,
-                                                          phi0, points, self.spread)
+            s = self.noisy - nc
+            full, per_f, ll_f, _, envelope, per_n, ll_n = output_terms(
+                self.osc, self.model, self.flight, times, J, tr, p_x, R, self.sigma2, phi0,
+                points, self.spread, (self.noisy, p_ss[:, s], decay[:, s], c0))
             full = full + tilt
         take = np.zeros(rows.size, dtype=int)  # 1: every term, 2: the growing ones, 0: none
         for b in range(rows.size):
@@ -774,8 +856,10 @@ class OutputWindow:
             return dP, np.zeros((rows.size, 0, nc)), np.zeros((rows.size, 0))
         per = np.where(one[:, None, None], per_f, 0.0) + np.where(two[:, None, None], per_k, 0.0)
         per_ll = np.where(one[:, None], ll_f, 0.0) + np.where(two[:, None], ll_k, 0.0)
-        diag = np.einsum("sn,bni->bsi", self.onehot, per)
-        latlon = per_ll @ self.onehot.T
+        per_n, ll_n = per_n * one[:, None, None], ll_n * one[:, None]
+        diag = (np.einsum("sn,bni->bsi", self.onehot, per)
+                + np.einsum("sn,bni->bsi", self.onehot_noise, per_n))
+        latlon = per_ll @ self.onehot.T + ll_n @ self.onehot_noise.T
         own = np.array([s[4] for s in snaps])                            # (B, S, nc, nc)
         for k, src in enumerate(self.owner[self.randoms]):               # their sources
             if src >= 0:
