@@ -262,6 +262,25 @@ def test_noise_driven_sensor_states_match_the_full_phase_average(sigma0, noise):
         assert np.max(gap) < 1e-12, (names[j], np.max(gap))
 
 
+@pytest.mark.parametrize("phases", ["uniform", "fixed"])
+def test_vibration_reaching_a_white_input_is_refused_by_name(phases):
+    """White gyro drifts (an angle random walk as a white input): the
+    oscillation of the tilt they drive at the vibration's frequencies needs
+    the input's value at an instant, which a white input has not; both phase
+    models refuse it and name the state."""
+    study = load_study("vibration-15min", ['sources.only=["gyro drift", "gyro g^2-sensitivity"]'])
+    base = _bare(study.model)
+    base = dataclasses.replace(base, blocks=tuple(
+        dataclasses.replace(b, states=tuple(dataclasses.replace(
+            st, kind="white", sigma0=0.0, noise=1e-12) for st in b.states))
+        if b.name == "gyro_drift" else b for b in base.blocks))
+    env = dataclasses.replace(one_tone_environment(), phase=None)
+    if phases == "fixed":
+        env = dataclasses.replace(env, phase=np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="white input 'gyro_drift.x'"):
+        propagate(with_vibration(base, env, phases), study.flight, np.array([1.0, 2.0]))
+
+
 def test_every_source_of_the_full_model_with_vibration_adds_up():
     """c130a-total with the C-130A's vibration (uniform phases): every
     SIGN-III source, the asymmetric gyro scale factors among them (each acts

@@ -645,9 +645,12 @@ def fixed_phase_step(model, flight, t0, h, ops, white=()):
     else:
         phi_a, phi_b = ops.phi_a, ops.phi_b - ops.phi_a @ Z0
         q_cs, q_cc = ops.q_cs, ops.q_cc.copy()
-    if np.any(Z1[:, :, np.asarray(white, dtype=int)] != 0):
-        raise ValueError("fixed-phase vibration reaches a white input's column; "
-                         "its oscillation needs the input's value, which a white input has not")
+    white = np.asarray(white, dtype=int)
+    reached = white[np.any(Z1[:, :, white] != 0, axis=(0, 1))]
+    if reached.size:
+        name = model.layout.states[model.n_core + reached[0]].name
+        raise ValueError(f"fixed-phase vibration reaches the white input {name!r}; its "
+                         "oscillation needs the input's value, which a white input has not")
     slots = ops.slots or tuple(np.array([j]) for j in ops.noisy)
     for k, states in enumerate(slots):           # the noise w_s through Z1
         for j in states:

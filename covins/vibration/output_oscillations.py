@@ -737,6 +737,12 @@ class OutputWindow:
         self.noisy = np.array([j for j in self.plain if has_noise(model.layout.states[j])],
                               dtype=np.int64)
         self.c0 = p_cs[:, self.noisy - nc].copy()          # E[X_0(t) s(0)] of those states
+        white = [model.layout.states[nc + c].name for c in self.osc.v_columns
+                 if model.layout.states[nc + c].kind == "white"]
+        if white:
+            raise ValueError(f"random-phase vibration reaches the white input {white[0]!r} at the "
+                             "output times; its oscillation needs the input's value, which a "
+                             "white input has not")
         self.snaps: dict = {}
         self.responses = None                  # (J at the chunk's start, ChunkResponses)
         self.stage, self.run, self.tol = 1, 0, tol
