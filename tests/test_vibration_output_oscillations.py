@@ -218,12 +218,15 @@ def test_a_ground_alignment_over_a_uniform_heading_matches_the_full_phase_averag
     assert np.max(np.abs(ours.source_core_var.sum(axis=1) / got - 1)) < 1e-12
 
 
-@pytest.mark.parametrize("sigma0, noise", [(0.0, 1e4), (1.0, 1e4)],
-                         ids=["random walk from zero", "random walk from SIGN-III sigma"])
-def test_noise_driven_sensor_states_match_the_full_phase_average(sigma0, noise):
+@pytest.mark.parametrize("sigma0, noise, markov", [(0.0, 1e4, False), (1.0, 1e4, False),
+                                                   (1.0, 0.0, True)],
+                         ids=["random walk from zero", "random walk from SIGN-III sigma",
+                              "Markov, 30 s"])
+def test_noise_driven_sensor_states_match_the_full_phase_average(sigma0, noise, markov):
     """At rest with the gyro drifts (random walks, on whose columns V has
     entries, their noise 1e4 times SIGN-III's, their initial sigma as given
-    or zero) and the g^2 sources, one tone per axis: uniform phases against
+    or zero; or first-order Markov states of 30 s with SIGN-III's sigma,
+    d = e^{-t/30 s}) and the g^2 sources, one tone per axis: uniform phases against
     the exact phase average of 125 fixed-phase runs (fixed phases carry the
     noise through (I + Y1) and Z1 in the step): every core variance at 1, 5
     and 20 s within 1e-12, and each drift source's share (initial and noise)
@@ -239,7 +242,8 @@ def test_noise_driven_sensor_states_match_the_full_phase_average(sigma0, noise):
     base = _bare(study.model)
     base = dataclasses.replace(base, blocks=tuple(
         dataclasses.replace(b, states=tuple(dataclasses.replace(
-            st, sigma0=st.sigma0 * sigma0, noise=st.noise * noise) for st in b.states))
+            st, sigma0=st.sigma0 * sigma0, noise=st.noise * noise,
+            **({"kind": "markov", "time_constant": 30.0} if markov else {})) for st in b.states))
         if b.name == "gyro_drift" else b for b in base.blocks))
     env = dataclasses.replace(one_tone_environment(), phase=None)
     times = np.array([1.0, 5.0, 20.0])
@@ -256,7 +260,7 @@ def test_noise_driven_sensor_states_match_the_full_phase_average(sigma0, noise):
     names = [src.name for src in ours.sources]
     drift = [(names.index(src.name), i) for i, src in enumerate(last.sources)
              if src.name.startswith("gyro_drift")]
-    assert len(drift) == (6 if sigma0 else 3)
+    assert len(drift) == (6 if sigma0 and (noise or markov) else 3)
     for j, i in drift:
         gap = np.abs(ours.source_core_var[:, j] - shares[:, i] / 125) / got
         assert np.max(gap) < 1e-12, (names[j], np.max(gap))
