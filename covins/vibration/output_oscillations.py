@@ -486,14 +486,17 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
     rc, ra = osc.response
     vp, vc, vx = osc.v_entries
     weight = np.where(osc.zero, 0.0, sigma2[osc.column])                 # phase-free apart
-    var_now = np.broadcast_to(sigma2, (O, n)).copy()         # Var s_j(t), Cov(s_j(0), s_j(t))
+    # Var s_j(t), Cov(s_j(0), s_j(t)) and the initial value's part d^2 sigma^2 (all sigma^2
+    # but for the noise-driven states)
+    if noisy is None:
+        noisy = (np.zeros(0, np.int64), np.zeros((O, 0)), np.zeros((O, 0)), np.zeros((O, nc, 0)))
+    noisy_cols, var_s, decay_s, c0_s = noisy
+    var_now = np.broadcast_to(sigma2, (O, n)).copy()
     cov_0t = var_now.copy()
-    if noisy is not None and noisy[0].size:
-        var_now[:, noisy[0]], cov_0t[:, noisy[0]] = noisy[1], noisy[2] * sigma2[noisy[0]]
-        ng = np.nonzero(np.isin(osc.column, noisy[0]) & ~osc.zero)[0]   # apart from the pass
-        weight[ng] = 0.0
-    else:
-        ng = np.zeros(0, dtype=np.int64)
+    var_now[:, noisy_cols], cov_0t[:, noisy_cols] = var_s, decay_s * sigma2[noisy_cols]
+    var_0 = np.where(sigma2 > 0, cov_0t**2 / np.where(sigma2 > 0, sigma2, 1.0), 0.0)
+    ng = np.nonzero(np.isin(osc.column, noisy_cols) & ~osc.zero)[0]  # apart from the pass
+    weight[ng] = 0.0
     per_noise, ll_noise = np.zeros((O, n, nc)), np.zeros((O, n))
     zg = np.nonzero(osc.zero)[0]
     sp, sg, sf = osc.single
@@ -508,6 +511,19 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
     flip = [osc.missing_flip[a] for a in at]
     order = osc.missing_order
     Gr, Gc = osc.rest.shape[0], osc.carried_groups
+
+    def carried(Cg, groups):                  # C on those groups (zero beyond the carried)
+        return np.where((groups < Gc)[:, None], Cg[np.minimum(groups, Gc - 1)], 0.0)
+
+    def initial_part(o, col):
+        """E[X_0 s_j(0)] and d on the columns ``col`` (P_sx and 1 but for the
+        noise-driven states), (len(col), n_c) and (len(col),)."""
+        px0, d = p_x[o][:, col].T.copy(), np.ones(col.size)
+        if noisy_cols.size:
+            slot = np.minimum(np.searchsorted(noisy_cols, col), noisy_cols.size - 1)
+            hit = noisy_cols[slot] == col
+            px0[hit], d[hit] = c0_s[o][:, slot[hit]].T, decay_s[o][slot[hit]]
+        return px0, d
     dP, envelope = np.zeros((O, nc, nc)), np.zeros((O, nc))
     per, per_ll = np.zeros((O, n, nc)), np.zeros((O, n))
     for o in range(O):
@@ -544,12 +560,10 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         envelope[o] *= 2
         # the noise-driven columns' groups: Var s(t) |E|^2 + Cov(s(0), s(t)) 2 Re(C E^*)
         if ng.size:
-            Cn = np.where((ng < Gc)[:, None], Cg[np.minimum(ng, Gc - 1)], 0.0)
+            Cn = carried(Cg, ng)
             En = Z[ng] - Cn
             col = osc.column[ng]
-            wE, wC = var_now[o][col][:, None], cov_0t[o][col][:, None]
-            s2 = sigma2[col][:, None]
-            w0 = np.where(s2 > 0, wC**2 / np.where(s2 > 0, s2, 1.0), 0.0)   # d^2 sigma^2
+            wE, wC, w0 = (w[o][col][:, None] for w in (var_now, cov_0t, var_0))
             cross = Cn.T @ np.conj(wC * En)
             dP[o] += 2 * (En.T @ np.conj(wE * En) + cross + cross.conj().T).real
             e2, ce = np.abs(En)**2, (Cn * np.conj(En)).real
@@ -562,38 +576,35 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
             envelope[o] += 2 * np.sum(wE * e2 + 2 * wC * np.abs(Cn) * np.abs(En), axis=0)
         # the phase-free groups: D_0 = 2 Re E_0 against X_0 and itself
         if zg.size:
-            E0 = Z[zg] - np.where((zg < Gc)[:, None], Cg[np.minimum(zg, Gc - 1)], 0.0)
+            E0 = Z[zg] - carried(Cg, zg)
             D = 2 * E0.real                                             # (Gz, nc)
             col = osc.column[zg]
             px = p_x[o][:, col].T
-            wz = var_now[o][col][:, None]                                # Var s_j(t)
-            s2 = sigma2[col][:, None]
-            w0 = np.where(s2 > 0, cov_0t[o][col][:, None]**2 / np.where(s2 > 0, s2, 1.0), 0.0)
+            wz, w0 = var_now[o][col][:, None], var_0[o][col][:, None]   # Var s_j(t), d^2 sigma^2
             cross = D.T @ px
             dP[o] += cross + cross.T + D.T @ (wz * D)
-            np.add.at(per[o], col, 2 * D * px + w0 * D**2)
-            np.add.at(per_noise[o], col, (wz - w0) * D**2)
-            np.add.at(per_ll[o], col, D[:, 1] * px[:, 0] + D[:, 0] * px[:, 1]
+            px0, d = initial_part(o, col)
+            px0 *= d[:, None]                                           # the initial value's part
+            np.add.at(per[o], col, 2 * D * px0 + w0 * D**2)
+            np.add.at(per_noise[o], col, 2 * D * (px - px0) + (wz - w0) * D**2)
+            np.add.at(per_ll[o], col, D[:, 1] * px0[:, 0] + D[:, 0] * px0[:, 1]
                       + w0[:, 0] * D[:, 1] * D[:, 0])
-            np.add.at(ll_noise[o], col, (wz - w0)[:, 0] * D[:, 1] * D[:, 0])
+            np.add.at(ll_noise[o], col, D[:, 1] * (px - px0)[:, 0] + D[:, 0] * (px - px0)[:, 1]
+                      + (wz - w0)[:, 0] * D[:, 1] * D[:, 0])
             E0 = np.abs(E0)                                             # |D| <= 2 |E_0|
             envelope[o] += np.sum(4 * E0 * np.abs(px) + 4 * wz * E0**2, axis=0)
         # Y_p X_0 against K_p = C_p + E_p on e_p: 2 Re(K v^T + v K^T), v = conj(Y_p) P_sx
         if sg.size:
             col = osc.column[sg]
-            Ks = np.where((sg < Gc)[:, None], Cg[np.minimum(sg, Gc - 1)], 0.0)   # carried
+            Ks = carried(Cg, sg)
             Ks = np.stack([Ks, Z[sg] - Ks])                                # (carried, missing)
             Ks = np.where(sf[None, :, None], np.conj(Ks), Ks)
             # v = conj(Y_p) P_sx; the carried part against E[X_0 s(0)] (noise-driven states)
             cY = np.conj(Y[o][sp])
+            px0, d = initial_part(o, col)
             v = np.einsum("sik,ks->si", cY, p_x[o][:, col])
-            v0, vn = v.copy(), np.zeros_like(v)
-            if noisy is not None and noisy[0].size:
-                at = np.searchsorted(noisy[0], col)
-                hit = (at < noisy[0].size) & (noisy[0][np.minimum(at, noisy[0].size - 1)] == col)
-                if np.any(hit):
-                    v0[hit] = np.einsum("sik,ks->si", cY[hit], noisy[3][o][:, at[hit]])
-                    vn[hit] = v[hit] - noisy[2][o][at[hit]][:, None] * v0[hit]
+            v0 = np.einsum("sik,ks->si", cY, np.ascontiguousarray(px0.T))
+            vn = v - d[:, None] * v0                                    # the noise's part
             cross = Ks[0].T @ v0 + Ks[1].T @ v
             dP[o] += 2 * (cross + cross.T).real
             np.add.at(per[o], col, 4 * (Ks[0] * v0 + Ks[1] * (v - vn)).real)
