@@ -70,7 +70,7 @@ def check_study(spec: McSpec, folder, executor: str = "local", resume: bool = Fa
     ``kurtosis``: kurtosis-corrected sigma intervals (True), chi-square ones
     (False), or as the spec implies (None: corrected for the vibration series
     and single-rate runs with random phases, whose errors are non-Gaussian)."""
-    from covins.covariance.outputs import output_sigma, resolve
+    from covins.covariance.outputs import core_rows, output_sigma, resolve
     from covins.covariance.propagate import propagate
 
     study, times = check_spec(spec)
@@ -80,7 +80,8 @@ def check_study(spec: McSpec, folder, executor: str = "local", resume: bool = Fa
     batches = run_batches(spec, folder, executor, resume, progress, connect_timeout)
     moments = merge(batches)
     cov = propagate(study.model, study.flight, times, max_step=study.max_step,
-                    max_angle=study.max_angle, budget=False)
+                    max_angle=study.max_angle, budget=False,
+                    judge_rows=core_rows(names, study.model))
     cov_sigma = np.stack([output_sigma(cov, n) for n in names], axis=-1)
     corrected = kurtosis_corrected(spec) if kurtosis is None else bool(kurtosis)
     check = cross_check(moments, names, kinds, cov_sigma, level=level,
