@@ -181,16 +181,12 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     # V: a plain column on e_p; a random state's on e_p + m of its polynomial
     vp, vc, vx, v_e, v_j = [], [], [], [], []
     for c in v_columns:
-        if nc + c in randoms:
-            j, poly = randoms[nc + c]
-            for m, pc in poly.items():
-                for p in range(P):
-                    vp.append(p), vc.append(c), vx.append(pc)
-                    v_e.append(eye[p] + np.array(m, dtype=np.int8)), v_j.append(j)
-        else:
-            for p in range(P):
-                vp.append(p), vc.append(c), vx.append(1.0)
-                v_e.append(eye[p]), v_j.append(nc + c)
+        j, poly = randoms.get(nc + c, (nc + c, {(0,) * P: 1.0}))
+        ms = np.array(list(poly), dtype=np.int8)                        # (k, P) and each p
+        vp.append(np.tile(np.arange(P), len(ms))), vc.append(np.full(P * len(ms), c))
+        vx.append(np.repeat(np.array(list(poly.values()), dtype=complex), P))
+        v_e.append((ms[:, None, :] + eye[None]).reshape(-1, P)), v_j.append(np.full(P * len(ms), j))
+    vp, vc, vx, v_e, v_j = (np.concatenate(x) if x else np.zeros(0) for x in (vp, vc, vx, v_e, v_j))
     tilt = _tilt_spec(model, env)
     xe, xh, xc = tilt[:3]
     nu = 2 * np.pi * np.asarray(env.frequency, dtype=float)
@@ -205,8 +201,8 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     missing_j = [np.tile(rs, P)] * 2
     missing_e.append((eye[:, None, :] + me[None]).reshape(-1, P))
     missing_j.append(np.tile(mj, P))
-    missing_e.append(np.array(v_e, dtype=np.int8).reshape(-1, P))
-    missing_j.append(np.array(v_j, dtype=np.int64))
+    missing_e.append(np.asarray(v_e, dtype=np.int8).reshape(-1, P))
+    missing_j.append(np.asarray(v_j, dtype=np.int64))
     for i, s in enumerate((1, -1)):
         e = (eye[:, None, :] + s * xe[None]).reshape(-1, P)
         missing_e.append(e[w_live[i].reshape(-1)])
@@ -239,8 +235,8 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     pa, pb, gamma = _random_pairs(rho, group[lo:hi], flip[lo:hi], sigma2[cols[first]], P)
     q_column = np.array([j for j, _ in randoms.values()], dtype=np.int64)
     return OutputOscillations((rc, ra), rho, np.array(list(randoms), dtype=np.int64),
-                              rho_carried, (np.array(vp, np.int64), np.array(vc, np.int64),
-                                            np.array(vx, complex)),
+                              rho_carried, (np.asarray(vp, np.int64), np.asarray(vc, np.int64),
+                                            np.asarray(vx, complex)),
                               np.asarray(sorted(v_columns), dtype=np.int64), tilt, w_live,
                               rest_sum, flip[:carried_cuts[2]], flip[nC:],
                               group[:carried_cuts[2]].copy(), group[nC:].copy(),
@@ -261,8 +257,9 @@ def _random_pairs(rho, group, flip, weight, P):
     m_of = np.tile(np.arange(Nm), P)
     a_of = np.repeat(np.arange(P), Nm) + P * flip
     coef = np.where(flip[:, None], np.conj(rho[m_of]), rho[m_of])
-    U = sparse.csr_matrix((coef.ravel(), (np.repeat(group, nq),
-                                          (a_of[:, None] * nq + np.arange(nq)).ravel())),
+    rows, cols = np.repeat(group, nq), (a_of[:, None] * nq + np.arange(nq)).ravel()
+    live = coef.ravel() != 0                        # each row of rho has few random states
+    U = sparse.csr_matrix((coef.ravel()[live], (rows[live], cols[live])),
                           shape=(weight.size, 2 * P * nq))
     gram = (U.T @ sparse.diags(weight) @ U.conj()).toarray()           # sum_g w u u^H
     gram = gram.reshape(2 * P, nq, 2 * P, nq).transpose(0, 2, 1, 3)
