@@ -606,6 +606,17 @@ def end_point_parts(model, flight, t0, h):
     return Z, Y, WV, inverse, affected
 
 
+def refuse_white_inputs(model, columns, phases: str) -> None:
+    """Raise if the vibration's oscillation reaches a white input among the
+    sensor columns ``columns`` (into s): it needs the input's value at an
+    instant, which a white input has not."""
+    states = [model.layout.states[model.n_core + int(c)] for c in columns]
+    white = [s.name for s in states if s.kind == "white"]
+    if white:
+        raise ValueError(f"{phases} vibration reaches the white input {white[0]!r}; its "
+                         "oscillation needs the input's value, which a white input has not")
+
+
 def fixed_phase_step(model, flight, t0, h, ops, white=()):
     """The step operators with every oscillatory term of fixed-phase vibration.
 
@@ -646,11 +657,7 @@ def fixed_phase_step(model, flight, t0, h, ops, white=()):
         phi_a, phi_b = ops.phi_a, ops.phi_b - ops.phi_a @ Z0
         q_cs, q_cc = ops.q_cs, ops.q_cc.copy()
     white = np.asarray(white, dtype=int)
-    reached = white[np.any(Z1[:, :, white] != 0, axis=(0, 1))]
-    if reached.size:
-        name = model.layout.states[model.n_core + reached[0]].name
-        raise ValueError(f"fixed-phase vibration reaches the white input {name!r}; its "
-                         "oscillation needs the input's value, which a white input has not")
+    refuse_white_inputs(model, white[np.any(Z1[:, :, white] != 0, axis=(0, 1))], "fixed-phase")
     slots = ops.slots or tuple(np.array([j]) for j in ops.noisy)
     for k, states in enumerate(slots):           # the noise w_s through Z1
         for j in states:

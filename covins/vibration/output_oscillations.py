@@ -62,6 +62,7 @@ from scipy import sparse
 
 from covins.covariance.sources import has_noise
 from covins.models.core import core_dynamics
+from covins.vibration.oscillatory import refuse_white_inputs
 from covins.vibration.start_value import (_groups, _keys, _random_states, _response_monomials,
                                           _tilt_monomials, _tilt_spec, _tone_parts, _w_entries)
 
@@ -745,12 +746,7 @@ class OutputWindow:
         self.noisy = np.array([j for j in self.plain if has_noise(model.layout.states[j])],
                               dtype=np.int64)
         self.c0 = p_cs[:, self.noisy - nc].copy()          # E[X_0(t) s(0)] of those states
-        white = [model.layout.states[nc + c].name for c in self.osc.v_columns
-                 if model.layout.states[nc + c].kind == "white"]
-        if white:
-            raise ValueError(f"random-phase vibration reaches the white input {white[0]!r} at the "
-                             "output times; its oscillation needs the input's value, which a "
-                             "white input has not")
+        refuse_white_inputs(model, self.osc.v_columns, "random-phase")
         self.snaps: dict = {}
         self.responses = None                  # (J at the chunk's start, ChunkResponses)
         self.stage, self.run, self.tol = 1, 0, tol

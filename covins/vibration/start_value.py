@@ -166,10 +166,10 @@ def _w_entries(cross, inv, a1, a2):
     """The W entries sum_q A^{q-1} c / (j mu)^q, q = 1..3, of the cross
     products c = f_p x X (..., 3) with inv = 1 / (j mu) (...), a1, a2 the
     velocity columns of A and A^2: (..., n_c)."""
-    iv = inv[..., None]
-    w = (cross * iv**2) @ a1.T + (cross * iv**3) @ a2.T
-    w[..., _VEL] += cross * iv
-    return w
+    from covins.vibration.oscillatory import neumann_sum
+
+    c = (cross * inv[..., None])[..., None]                             # (..., 3, 1)
+    return neumann_sum(a1, a2, c, c * inv[..., None, None], c * inv[..., None, None] ** 2)[..., 0]
 
 
 def _tilt_monomials(model, drive, A, env, spec=None):
