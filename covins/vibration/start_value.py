@@ -344,7 +344,7 @@ def _groups(exps: np.ndarray, cols: np.ndarray):
     row is its pair's second (its term is conj(c) at the first), and one row
     of each group: grouped by integer keys (three bits per exponent,
     |m_i| <= 3) rather than a sort of the rows themselves."""
-    if exps.size and np.abs(exps).max() > 3:
+    if exps.size and max(exps.max(), -exps.min()) > 3:
         raise ValueError("phase monomials beyond the third power of a tone")
     keys, flip = _keys(exps, cols)
     # one sort on the mix of the keys, then a check that equal mixes are
@@ -544,7 +544,7 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
     found = rows >= 0
     np.add.at(C, rows[found], yx[found])
     if not found.all():
-        sign = np.where(flips[~found], -1, 1)[:, None]
+        sign = np.where(flips[~found], -1, 1).astype(np.int8)[:, None]
         exps = np.concatenate([exps, ye[~found] * sign])
         cols = np.concatenate([cols, yc[~found]])
         C = np.concatenate([C, yx[~found]])
