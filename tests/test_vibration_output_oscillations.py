@@ -94,6 +94,32 @@ def test_output_terms_equal_the_brute_bookkeeping_for_nine_tones(monkeypatch):
     assert np.max(gap) < 1e-12, gap
 
 
+def test_at_rest_the_turned_vibration_sums_equal_their_recomputation(monkeypatch):
+    """vibration-15min (nine tones at rest), every term at every output over
+    20 s: where the drive stands still, output_terms turns the V and W group
+    sums of the first output by e^{j n.nu (t - t')} instead of forming them
+    again. Against forming them at every output (the drive made to differ by
+    its time), every core variance agrees to 1e-12 of itself (measured
+    8.7e-16). The outputs are 0.93 s apart, so that the tones' phases differ
+    between them (at whole seconds the harmonics of 51 Hz are all back at
+    theirs): turning by e^{-j n.nu (t - t')} instead is off by 2.5e-2."""
+    study = load_study("vibration-15min")
+    model, flight = _live_blocks(study.model), study.flight
+    times = 0.93 * np.arange(1.0, 22.0)
+    _with_tolerance(monkeypatch, 0.0)
+    kw = dict(chunk=8, max_step=1.0, budget=False)
+    turned = propagate(model, flight, times, **kw).core_cov
+    calls = []
+    drive_at = oo._drive_at
+    monkeypatch.setattr(oo, "_drive_at", lambda d, o: calls.append(o) or
+                        drive_at(d, o) + (d.time[o],))
+    formed = propagate(model, flight, times, **kw).core_cov
+    assert len(calls) == times.size
+    P = np.diagonal(formed, axis1=1, axis2=2)
+    gap = np.abs(np.diagonal(turned - formed, axis1=1, axis2=2)) / P
+    assert np.max(gap) < 1e-12, gap
+
+
 def test_random_state_closed_form_equals_its_group_sum():
     """The part quadratic in the random states' responses
     (random_state_terms: 2 Re sum_(a, a') Y~_a M_aa' Y~_a'^H with the
@@ -304,8 +330,8 @@ def test_every_source_of_the_full_model_with_vibration_adds_up():
 
 @pytest.mark.skipif(oo.njit is None, reason="numba not installed: the numpy twins run")
 def test_compiled_group_kernels_equal_their_numpy_twins():
-    """The compiled Y and W sums and the quadratic form (with the phase-free
-    bound) against their numpy twins on random groups, conjugated entries,
+    """The compiled Y and W sums, the turned sums and the quadratic form (with
+    the phase-free bound) against their numpy twins on random groups, conjugated entries,
     zero-weight groups and groups without carried terms among them: within
     1e-13 of each result's largest element (summation order only)."""
     rng = np.random.default_rng(5)
@@ -317,6 +343,12 @@ def test_compiled_group_kernels_equal_their_numpy_twins():
     a1, a2 = rng.normal(size=(nc, 3)), rng.normal(size=(nc, 3))
     T, Yt = cplx(R, 3), cplx(P, 3, nc)
     start = cplx(G, nc)                     # the sums add to what is there
+    sums, groups = cplx(G // 3, nc), rng.permutation(G)[:G // 3]
+    omega = rng.normal(0, 3e3, groups.size)
+    Z = [start.copy(), start.copy()]
+    for turn in (oo._turned_sums, oo._turned_sums_numpy):
+        turn(sums, groups, omega, 0.93, Z[turn is oo._turned_sums])
+    assert np.abs(Z[0] - Z[1]).max() <= 1e-13 * np.abs(Z[1]).max()
     for compiled, twin, args in ((oo._w_sums, oo._w_sums_numpy,
                                   (f, X, tone, row, inv, a1, a2, group, flip,
                                    rng.permutation(L))),

@@ -124,6 +124,9 @@ class OutputOscillations:
         Each group's layout column.
     zero : ndarray (G,) bool
         The phase-free groups.
+    frequency : ndarray (G,)
+        Each group's angular frequency n.nu (rad/s): where the drive stands
+        still its V and W sums turn as e^{j n.nu t}.
     single : tuple
         (tone p, group, flip) of the groups on the single monomials +-e_p.
     random_pairs : tuple
@@ -152,6 +155,7 @@ class OutputOscillations:
     monomial: np.ndarray
     column: np.ndarray
     zero: np.ndarray
+    frequency: np.ndarray
     single: tuple
     random_pairs: tuple
 
@@ -244,8 +248,8 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
                               carried_cuts, missing_cuts, int(np.sum(rank < 2)),
                               tuple(np.argsort(group[nC + a:nC + b], kind="stable")
                                     for a, b in zip(missing_cuts[:-1], missing_cuts[1:])),
-                              gexp, cols[first], zero, (single_p, single_g, single_flip),
-                              (pa, pb, gamma, q_column))
+                              gexp, cols[first], zero, gexp @ nu_p,
+                              (single_p, single_g, single_flip), (pa, pb, gamma, q_column))
 
 
 def _random_pairs(rho, group, flip, weight, P):
@@ -411,6 +415,24 @@ def _form_numpy(Z, Cg, Z2, weight, column, dP, per, per_ll, envelope):
 _form = njit(cache=True, nogil=True)(_form_loop) if njit is not None else _form_numpy
 
 
+def _turned_sums_loop(sums, groups, frequency, dt, Z):
+    """Z[groups[k]] += sums[k] e^{j frequency[k] dt}: group sums formed dt
+    earlier, turned by their monomials' phasors."""
+    for k in range(groups.size):
+        ph = np.exp(1j * frequency[k] * dt)
+        g = groups[k]
+        for i in range(sums.shape[1]):
+            Z[g, i] += sums[k, i] * ph
+
+
+def _turned_sums_numpy(sums, groups, frequency, dt, Z):
+    Z[groups] += sums * np.exp(1j * frequency * dt)[:, None]
+
+
+_turned_sums = (njit(cache=True, nogil=True)(_turned_sums_loop) if njit is not None
+                else _turned_sums_numpy)
+
+
 def v_columns(model, drive) -> np.ndarray:
     """The sensor columns (into s) whose coupling reaches the tilt rows at
     the points of ``drive``: those V has entries on."""
@@ -419,7 +441,7 @@ def v_columns(model, drive) -> np.ndarray:
 
 
 def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_x, R,
-                 sigma2, phi0, points=None, spread=(), noisy=None):
+                 sigma2, phi0, points=None, spread=(), noisy=None, standing=None):
     """The output-time oscillations' covariance at a batch of O outputs.
 
     Parameters
@@ -453,6 +475,12 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         carried single terms through E[X_0 s_j(0)], the missing ones through
         P_sx = E[X_0 s_j(t)]; what n_j adds, (Var s_j(t) - d^2 sigma_j^2) |E|^2
         and E against P_sx - d E[X_0 s_j(0)], is the noise's share.
+    standing : dict, optional
+        Kept between calls: the V and W group sums at the last point where they
+        were formed, and its drive. At an output where the drive is the same
+        (at rest) they are those sums turned by e^{j n.nu (t - t')}: f_p, X, A
+        and the coupling are then the same but for the tones' phasors, and
+        every entry of a group turns with the group's monomial.
 
     Returns
     -------
@@ -542,12 +570,25 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
         Ta = np.ascontiguousarray((transient[o][_ATT][:, rc] * ra).T)  # (Nr, 3)
         _y_sums(Ta, YtT[o], group[0], flip[0], order[0], Z)
         _y_sums(Ta, np.conj(YtT[o]), group[1], flip[1], order[1], Z)
-        _group_sums(V[o][vp, :, vc] * vx[:, None], group[3], flip[3], Z)
-        # W: f_p x X^(+-) / (j mu)^q, Neumann sum in A
-        Xo = X[o] * np.exp(1j * xh * times[o])[:, None]
-        for i, Xs in enumerate((Xo, np.conj(Xo))):
-            _w_sums(np.ascontiguousarray(f[o]), np.ascontiguousarray(Xs), live_p[i], live_r[i],
-                    inv[i], a1[o], a2[o], group[4 + i], flip[4 + i], order[4 + i], Z)
+        # V; W: f_p x X^(+-) / (j mu)^q, Neumann sum in A (where the drive stands
+        # still, the sums of the last point they were formed at, turned)
+        here = _drive_at(drive, o)
+        if standing and all(np.array_equal(a, b) for a, b in zip(here, standing["drive"])):
+            _turned_sums(standing["sums"], standing["groups"], standing["frequency"],
+                         times[o] - standing["time"], Z)
+        else:
+            ZVW = np.zeros((G, nc), dtype=complex)
+            _group_sums(V[o][vp, :, vc] * vx[:, None], group[3], flip[3], ZVW)
+            Xo = X[o] * np.exp(1j * xh * times[o])[:, None]
+            for i, Xs in enumerate((Xo, np.conj(Xo))):
+                _w_sums(np.ascontiguousarray(f[o]), np.ascontiguousarray(Xs), live_p[i],
+                        live_r[i], inv[i], a1[o], a2[o], group[4 + i], flip[4 + i],
+                        order[4 + i], ZVW)
+            Z += ZVW
+            if standing is not None:
+                at_vw = np.unique(np.concatenate(group[3:]))
+                standing.update(drive=here, time=times[o], groups=at_vw,
+                                sums=ZVW[at_vw], frequency=osc.frequency[at_vw])
         # sum over the other groups of 2 Re[Z P Z^H - C P C^H], and the bound
         # on all but the Y_p rho_m part at any phase
         low = np.zeros((nc, nc))
@@ -626,6 +667,12 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
             per_ll[o][cols] += M[:, 1, 0]
             envelope[o] += np.abs(np.diagonal(M, axis1=1, axis2=2)).sum(axis=0)
     return dP, per, per_ll, Yt, envelope, per_noise, ll_noise
+
+
+def _drive_at(drive, o: int) -> tuple:
+    """The drive's values at its point o, but for the time."""
+    return tuple(getattr(drive, name)[o] for name in
+                 ("lat", "alt", "ground_speed", "vel", "f_n", "c_sn", "f_s", "w_s"))
 
 
 def _points(model, flight, times):
@@ -748,6 +795,7 @@ class OutputWindow:
         self.c0 = p_cs[:, self.noisy - nc].copy()          # E[X_0(t) s(0)] of those states
         refuse_white_inputs(model, self.osc.v_columns, "random-phase")
         self.snaps: dict = {}
+        self.standing: dict = {}               # output_terms' V and W sums where at rest
         self.responses = None                  # (J at the chunk's start, ChunkResponses)
         self.stage, self.run, self.tol = 1, 0, tol
         self.rows = np.asarray(rows, dtype=np.int64)
@@ -850,7 +898,7 @@ class OutputWindow:
             s = self.noisy - nc
             full, per_f, ll_f, _, envelope, per_n, ll_n = output_terms(
                 self.osc, self.model, self.flight, times, J, tr, p_x, R, self.sigma2, phi0,
-                points, self.spread, (self.noisy, p_ss[:, s], decay[:, s], c0))
+                points, self.spread, (self.noisy, p_ss[:, s], decay[:, s], c0), self.standing)
             full = full + tilt
         take = np.zeros(rows.size, dtype=int)  # 1: every term, 2: the growing ones, 0: none
         for b in range(rows.size):
