@@ -114,10 +114,72 @@ def test_at_rest_the_turned_vibration_sums_equal_their_recomputation(monkeypatch
     monkeypatch.setattr(oo, "_drive_at", lambda d, o: calls.append(o) or
                         drive_at(d, o) + (d.time[o],))
     formed = propagate(model, flight, times, **kw).core_cov
-    assert len(calls) == times.size
+    assert len(calls) >= times.size                   # every output formed
     P = np.diagonal(formed, axis1=1, axis2=2)
     gap = np.abs(np.diagonal(turned - formed, axis1=1, axis2=2)) / P
     assert np.max(gap) < 1e-12, gap
+
+
+@pytest.mark.parametrize("case", ["nine tones at rest", "one tone in the turn"])
+def test_the_outside_groups_closed_forms_and_bound_hold(case, monkeypatch):
+    """covins.vibration.outside_groups against forming every group one by
+    one, at every output of the first 20 s (vibration-15min's nine tones at
+    rest; one tone per axis in the turn to 180). The groups split exactly:
+    the inside pass plus a pass over the outside groups alone equals the pass
+    over all of them (to 1e-13 of each variance; measured 1.3e-15); and of
+    the outside pass, what the closed forms (Y_p rho_m against itself and
+    against the start rest) leave is within the bound, at every output and
+    core variance (measured at most 0.010 of the bound at rest, 0.024 in the
+    turn). At rest the bound is below 1e-6 of every judged variance from 8 s
+    on, so those outputs take the inside and the closed forms only (in the
+    turn from 1 s)."""
+    from covins.covariance.outputs import core_rows
+    from covins.vibration import outside_groups as og
+
+    if case == "nine tones at rest":
+        study = load_study("vibration-15min")
+        model, flight, kw = _live_blocks(study.model), study.flight, {}
+        rows = core_rows(study.outputs, study.model)
+    else:
+        model, flight, kw = _one_tone_case("turn")
+        rows = np.arange(model.n_core)
+    windows, calls = [], []
+    init, terms = oo.OutputWindow.__init__, oo.output_terms
+    monkeypatch.setattr(oo.OutputWindow, "__init__",
+                        lambda self, *a, **k: init(self, *a, **k) or windows.append(self))
+    monkeypatch.setattr(oo, "output_terms", lambda osc, *a: calls.append((osc, a)) or
+                        terms(osc, *a))
+    _with_tolerance(monkeypatch, 0.0)                   # every output: both passes
+    times = np.arange(1.0, 21.0)
+    result = propagate(model, flight, times, chunk=8, max_step=1.0, budget=False, **kw)
+    variance = dict(zip(times, np.diagonal(result.core_cov, axis1=1, axis2=2)))
+    window = windows[0]
+    out, osc, n = window.outside, window.osc, window.sigma2.size
+    keep = np.zeros(osc.column.size, dtype=bool)         # the inside groups again
+    keep[osc.carried_group] = keep[osc.single[1]] = keep[osc.zero] = True
+    assert out.inside.column.size == keep.sum() < (0.05 if case[0] == "n" else 0.5) * keep.size
+    outside = og._restricted(osc, ~keep)
+    split, ratio, certified, seen = [], [], [], []
+    for osc_call, args in calls:
+        if osc_call is not osc:
+            continue
+        t, tr, R, phi0, points = args[2], args[4], args[6], args[8], args[9]
+        P = np.array([variance[x] for x in t])
+        seen += list(t)
+        full, inside, rest = (terms(o, *args[:-1])[0] for o in (osc, out.inside, outside))
+        split.append(np.max(np.abs(np.diagonal(inside + rest - full, axis1=1, axis2=2)) / P))
+        Yt = points[2][2][..., 6:9]
+        gram = oo.random_state_terms(osc, Yt, R, n, out.pairs)[0]
+        left = rest - gram - og.rest_cross_terms(out, phi0, Yt, R, n)[0]
+        rc, ra = osc.response
+        bound = og.outside_bound(out, model, points, np.swapaxes(tr[:, 6:9][:, :, rc] * ra, 1, 2),
+                                 phi0, np.diagonal(gram, axis1=1, axis2=2) / 2)
+        ratio.append(np.max(np.abs(np.diagonal(left, axis1=1, axis2=2)) / bound))
+        certified += [x for x, b, p in zip(t, bound, P) if np.all(b[rows] <= 1e-6 * p[rows])]
+    assert seen == list(times) and max(split) < 1e-13, split
+    assert max(ratio) < 1.0, ratio
+    if case == "nine tones at rest":
+        assert min(certified) == 8.0 and certified == list(np.arange(8.0, 21.0)), certified
 
 
 def test_random_state_closed_form_equals_its_group_sum():
@@ -248,7 +310,8 @@ def test_a_ground_alignment_over_a_uniform_heading_matches_the_full_phase_averag
                                                    (1.0, 0.0, True)],
                          ids=["random walk from zero", "random walk from SIGN-III sigma",
                               "Markov, 30 s"])
-def test_noise_driven_sensor_states_match_the_full_phase_average(sigma0, noise, markov):
+def test_noise_driven_sensor_states_match_the_full_phase_average(sigma0, noise, markov,
+                                                                 monkeypatch):
     """At rest with the gyro drifts (random walks, on whose columns V has
     entries, their noise 1e4 times SIGN-III's, their initial sigma as given
     or zero; or first-order Markov states of 30 s with SIGN-III's sigma,
@@ -261,7 +324,10 @@ def test_noise_driven_sensor_states_match_the_full_phase_average(sigma0, noise, 
     the carried ones through s_j(0) and E[X_0 s_j(0)]. With sigma0^2 as the
     weight and P_sx for both, the random walk from zero was 5.9e-2 off in the
     altitude (its budget 5.6e-2 short), from SIGN-III's sigma 2.2e-4
-    (measured now: 1.6e-14 and 1.1e-15; the shares 2e-15)."""
+    (measured now: 1.6e-14 and 1.1e-15; the shares 2e-15). Every term at
+    every output (tolerance 0): with the default the outside groups' rest
+    is left out where its bound is below 1e-6 of the variance (here from
+    1 s on, 2.7e-10 of the vertical velocity's)."""
     from test_vibration_sculling import _cube
 
     study = load_study("vibration-15min", ['sources.only=["gyro drift", "gyro g^2-sensitivity"]'])
@@ -273,6 +339,7 @@ def test_noise_driven_sensor_states_match_the_full_phase_average(sigma0, noise, 
         if b.name == "gyro_drift" else b for b in base.blocks))
     env = dataclasses.replace(one_tone_environment(), phase=None)
     times = np.array([1.0, 5.0, 20.0])
+    _with_tolerance(monkeypatch, 0.0)
     cov, shares, last = 0.0, 0.0, None
     for phases in _cube(5):
         last = propagate(with_vibration(base, dataclasses.replace(env, phase=phases), "fixed"),

@@ -63,6 +63,7 @@ from scipy import sparse
 from covins.covariance.sources import has_noise
 from covins.models.core import core_dynamics
 from covins.vibration.oscillatory import refuse_white_inputs
+from covins.vibration.outside_groups import outside_bound, outside_groups, rest_cross_terms
 from covins.vibration.start_value import (_groups, _keys, _random_states, _response_monomials,
                                           _tilt_monomials, _tilt_spec, _tone_parts, _w_entries)
 
@@ -237,7 +238,8 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     single_flip = gexp[single_g, single_p] < 0          # stored as -e_p: conjugate
     lo, hi = nC + missing_cuts[2], nC + missing_cuts[3]                  # the Y_p rho_m
     sigma2 = model.layout.initial_variances
-    pa, pb, gamma = _random_pairs(rho, group[lo:hi], flip[lo:hi], sigma2[cols[first]], P)
+    pa, pb, gamma = _random_pairs(_yrho_matrix(rho, group[lo:hi], flip[lo:hi], first.size, P),
+                                  sigma2[cols[first]], P, rho.shape[1])
     q_column = np.array([j for j, _ in randoms.values()], dtype=np.int64)
     return OutputOscillations((rc, ra), rho, np.array(list(randoms), dtype=np.int64),
                               rho_carried, (np.asarray(vp, np.int64), np.asarray(vc, np.int64),
@@ -252,20 +254,25 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
                               (single_p, single_g, single_flip), (pa, pb, gamma, q_column))
 
 
-def _random_pairs(rho, group, flip, weight, P):
-    """Gamma for :func:`random_state_terms`: the entries Y_p rho_m (p-major, m
-    over the random states' rows) in their groups, with u_g[a, q] the
+def _yrho_matrix(rho, group, flip, G: int, P: int):
+    """The entries Y_p rho_m (p-major, m over the random states' rows of
+    rho) in their groups: U (G, 2 P n_q) sparse, U[g, a n_q + q] the
     coefficient of Y~_a R_q in group g (a = p, or P + p where the entry is
-    conjugated), Gamma_aa'qq' = sum_g w_g u_g[a, q] conj(u_g[a', q']).
-    Returns the nonzero operator pairs (a, a') and their blocks (B, n_q, n_q)."""
+    conjugated)."""
     Nm, nq = rho.shape
     m_of = np.tile(np.arange(Nm), P)
     a_of = np.repeat(np.arange(P), Nm) + P * flip
     coef = np.where(flip[:, None], np.conj(rho[m_of]), rho[m_of])
     rows, cols = np.repeat(group, nq), (a_of[:, None] * nq + np.arange(nq)).ravel()
     live = coef.ravel() != 0                        # each row of rho has few random states
-    U = sparse.csr_matrix((coef.ravel()[live], (rows[live], cols[live])),
-                          shape=(weight.size, 2 * P * nq))
+    return sparse.csr_matrix((coef.ravel()[live], (rows[live], cols[live])), shape=(G, 2 * P * nq))
+
+
+def _random_pairs(U, weight, P: int, nq: int):
+    """Gamma for :func:`random_state_terms` from the entries' matrix U
+    (:func:`_yrho_matrix`) and the groups' weights: Gamma_aa'qq' =
+    sum_g w_g u_g[a, q] conj(u_g[a', q']). Returns the nonzero operator
+    pairs (a, a') and their blocks (B, n_q, n_q)."""
     gram = (U.T @ sparse.diags(weight) @ U.conj()).toarray()           # sum_g w u u^H
     gram = gram.reshape(2 * P, nq, 2 * P, nq).transpose(0, 2, 1, 3)
     pa, pb = np.nonzero(np.any(gram != 0, axis=(2, 3)))
@@ -274,9 +281,11 @@ def _random_pairs(rho, group, flip, weight, P):
 
 def _group_sums_loop(values, group, flip, out):
     """out[group[e]] += values[e] (its conjugate where flip[e]): the entries'
-    sums per group, a scatter over the entries."""
+    sums per group, a scatter over the entries (those of group -1 left out)."""
     for e in range(values.shape[0]):
         g = group[e]
+        if g < 0:
+            continue
         if flip[e]:
             for i in range(values.shape[1]):
                 out[g, i] += values[e, i].conjugate()
@@ -286,6 +295,7 @@ def _group_sums_loop(values, group, flip, out):
 
 
 def _group_sums_numpy(values, group, flip, out):
+    values, group, flip = values[group >= 0], group[group >= 0], flip[group >= 0]
     v = np.where(flip[:, None], np.conj(values), values)
     for i in range(values.shape[1]):
         out[:, i] += (np.bincount(group, v[:, i].real, out.shape[0])
@@ -586,7 +596,8 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
                         order[4 + i], ZVW)
             Z += ZVW
             if standing is not None:
-                at_vw = np.unique(np.concatenate(group[3:]))
+                at_vw = np.unique(np.concatenate([group[3]] + [group[i][order[i]]
+                                                               for i in (4, 5)]))
                 standing.update(drive=here, time=times[o], groups=at_vw,
                                 sums=ZVW[at_vw], frequency=osc.frequency[at_vw])
         # sum over the other groups of 2 Re[Z P Z^H - C P C^H], and the bound
@@ -683,7 +694,8 @@ def _points(model, flight, times):
     return drive, A, _tone_parts(model, drive, A, model.vibration_random)
 
 
-def random_state_terms(osc: OutputOscillations, Yt: np.ndarray, R: np.ndarray, n: int):
+def random_state_terms(osc: OutputOscillations, Yt: np.ndarray, R: np.ndarray, n: int,
+                       pairs=None):
     """The part of :func:`output_terms` quadratic in the random states'
     responses, Y_p rho_m against itself (rho_m = sum_q p_q,m R_q on the tilt
     rows), in closed form over the groups: with the operators Y~_a (Y_p and its
@@ -693,8 +705,9 @@ def random_state_terms(osc: OutputOscillations, Yt: np.ndarray, R: np.ndarray, n
 
     a few small products per output (the terms that keep growing with the
     random states' responses). Returns dP (O, n_c, n_c) and each layout
-    column's share of the core variances (O, n, n_c) and of cov(lat, lon) (O, n)."""
-    pa, pb, gamma, q_column = osc.random_pairs
+    column's share of the core variances (O, n, n_c) and of cov(lat, lon) (O, n).
+    ``pairs``: Gamma over other groups than all (:mod:`covins.vibration.outside_groups`)."""
+    pa, pb, gamma, q_column = osc.random_pairs if pairs is None else pairs
     O, nc = Yt.shape[0], Yt.shape[2]
     dP, per, per_ll = np.zeros((O, nc, nc)), np.zeros((O, n, nc)), np.zeros((O, n))
     if not pa.size:
@@ -794,8 +807,10 @@ class OutputWindow:
                               dtype=np.int64)
         self.c0 = p_cs[:, self.noisy - nc].copy()          # E[X_0(t) s(0)] of those states
         refuse_white_inputs(model, self.osc.v_columns, "random-phase")
+        self.outside = outside_groups(self.osc, model, self.noisy)
         self.snaps: dict = {}
         self.standing: dict = {}               # output_terms' V and W sums where at rest
+        self.standing_inside: dict = {}
         self.responses = None                  # (J at the chunk's start, ChunkResponses)
         self.stage, self.run, self.tol = 1, 0, tol
         self.rows = np.asarray(rows, dtype=np.int64)
@@ -859,7 +874,10 @@ class OutputWindow:
         share of the core variances (B, S, n_c) and of cov(lat, lon) (B, S)
         (no sources without a budget).
 
-        Record by record, in ``stage`` 1 every term; once ``RUN`` records in a
+        Record by record, in ``stage`` 1 every term: the inside groups one by
+        one, the outside ones in closed form (:mod:`covins.vibration.outside_groups`)
+        and, where the bound on what that leaves is not below ``tol`` of a judged
+        core variance, every group one by one; once ``RUN`` records in a
         row would leave out less than ``tol`` of every judged core variance with only
         the terms that keep growing with the random states
         (:func:`random_state_terms`, :func:`tilt_terms`), by a bound valid at
@@ -896,10 +914,33 @@ class OutputWindow:
             p_x[:, :, self.plain] = p_cs[:, :, self.plain - nc]
             p_x[:, :, :nc] = phi0 @ self.tbar[:, :nc] * self.sigma2[:nc]
             s = self.noisy - nc
+            noisy = (self.noisy, p_ss[:, s], decay[:, s], c0)
+            # the inside groups one by one, the outside ones in closed form and
+            # by a bound (covins.vibration.outside_groups)
+            out = self.outside
             full, per_f, ll_f, _, envelope, per_n, ll_n = output_terms(
-                self.osc, self.model, self.flight, times, J, tr, p_x, R, self.sigma2, phi0,
-                points, self.spread, (self.noisy, p_ss[:, s], decay[:, s], c0), self.standing)
-            full = full + tilt
+                out.inside, self.model, self.flight, times, J, tr, p_x, R, self.sigma2, phi0,
+                points, self.spread, noisy, self.standing_inside)
+            og, og_per, og_ll = random_state_terms(self.osc, Yt, R, n, out.pairs)
+            rx, rx_per, rx_ll, rx_bound = rest_cross_terms(out, phi0, Yt, R, n)
+            rc, ra = self.osc.response
+            Ta = np.swapaxes(tr[:, _ATT][:, :, rc] * ra, 1, 2)                # (B, N_r, 3)
+            bound = outside_bound(out, self.model, points, Ta, phi0,
+                                  np.diagonal(og, axis1=1, axis2=2) / 2)
+            full, per_f, ll_f = full + og + rx + tilt, per_f + og_per + rx_per, ll_f + og_ll + rx_ll
+            envelope = envelope + rx_bound + bound
+            # where the bound is not below the tolerance, every group one by one
+            over = np.nonzero(np.any(bound[:, self.rows] > self.tol * np.abs(total[:, self.rows]),
+                                     axis=1))[0]
+            if over.size:
+                every = output_terms(
+                    self.osc, self.model, self.flight, times[over], J[over], tr[over], p_x[over],
+                    R[over], self.sigma2, phi0[over], _points(self.model, self.flight, times[over]),
+                    self.spread, tuple(x[over] if i else x for i, x in enumerate(noisy)),
+                    self.standing)
+                full[over] = every[0] + tilt[over]
+                per_f[over], ll_f[over], envelope[over] = every[1], every[2], every[4]
+                per_n[over], ll_n[over] = every[5], every[6]
         take = np.zeros(rows.size, dtype=int)  # 1: every term, 2: the growing ones, 0: none
         for b in range(rows.size):
             take[b] = self.stage if self.stage < 3 else 0

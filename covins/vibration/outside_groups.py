@@ -1,0 +1,233 @@
+"""Random phases: the output-time oscillations outside the carried groups.
+
+Of the 36,000 groups of :mod:`covins.vibration.output_oscillations` (for
+the C-130A's nine tones) some 1,000 hold a carried response or random
+state, or are special (phase-free, single monomials, noise-driven
+columns): the inside S. Outside, a group's carried term is the start rest
+C_g = Phi(t, 0) c_g or none, and its missing one E_g = E_Y + E_o, E_Y the
+closed-form part Y_p rho_m, E_o the rest (Y times the transients, V, W).
+What the outside groups add to a core variance i is
+
+    2 sum_{g not in S} w_g (|E_Y|^2 + 2 Re(C E_Y^*) + |E_o|^2 + 2 Re(E_Y E_o^*) + 2 Re(C E_o^*)),
+
+w_g = sigma^2 of the group's column. The first two terms have closed forms
+over the groups, linear in R_q on both sides (``pairs``: Gamma as in
+:func:`covins.vibration.output_oscillations.random_state_terms`, and
+``rest_gamma`` = sum_g w_g c_g conj(u_g,aq), so that
+sum_g w_g C_g E_Y,g^H = Phi sum_aq rest_gamma[:, a, q] (Y~_a R_q)^H);
+the inside groups are formed group by group as before, but over some
+5,000 entries instead of 94,000. The rest is bounded (Cauchy-Schwarz over
+the groups, then over the entries of a group, then the triangle inequality
+over the parts):
+
+    |rho_i| <= 2 (a_i + 2 sqrt(y_i a_i) + 2 sqrt(c_i a_i)),
+    sqrt(a_i) = sum over the parts of sqrt(sum_e w_g n_g |x_e,i|^2) >= sqrt(sum_g w_g |E_o,g,i|^2),
+
+y_i = sum_g w_g |E_Y,g,i|^2 (the closed form's diagonal), c_i = sum_g w_g
+|C_g,i|^2 = (Phi H Phi^T)_ii with H = sum_g w_g Re(c_g c_g^H), n_g a group's
+entries of the part. The entries' sums need no entries: for Y times a
+transient row T_r, sum_r kappa_pr |Y_p,i . T_r|^2 = Y_p,i M_p Y_p,i^H with
+M_p = sum_r kappa_pr T_r T_r^H; for W, |w_e,i| <= |f_p| |X_r| (|iv| delta_vel(i)
++ |a1_i| |iv|^2 + |a2_i| |iv|^3), iv = 1 / mu_e, so that its sum is
+3 sum_k alpha_ik sum_r Q_rk |X_r|^2 with Q_rk = sum_e kappa_e |f_p|^2 |iv_e|^2k
+(|f_p| = A_p / 2; alpha = delta_vel, |a1_i|^2, |a2_i|^2). So an output
+whose bound is below the tolerance takes the inside, the closed forms and
+no more, in a few small products (:class:`covins.vibration.output_oscillations.OutputWindow`);
+the bound holds whatever the tones' phases at the output.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from covins.vibration.start_value import _tilt_monomials
+
+__all__ = ["OutsideGroups", "outside_groups", "rest_cross_terms", "outside_bound"]
+
+_ATT, _VEL = slice(6, 9), slice(3, 6)
+
+
+@dataclass(frozen=True)
+class OutsideGroups:
+    """The inside groups' structure and the outside groups' closed forms and
+    bound weights (module docstring).
+
+    Attributes
+    ----------
+    inside : OutputOscillations
+        The structure restricted to the inside groups (renumbered; the Y and
+        W parts keep their entries, only those inside in their orders).
+    pairs : tuple
+        ``random_pairs`` over the outside groups (:func:`covins.vibration.output_oscillations.random_state_terms`).
+    rest_columns : ndarray (J,)
+        The layout columns of the outside groups with a start rest.
+    rest_gamma : ndarray (J, n_c, 2 P, n_q) complex
+        sum_g w_g c_g conj(u_g,aq) per column.
+    rest_gram : ndarray (n_c, n_c)
+        H = sum_g w_g Re(c_g c_g^H).
+    y_weights : ndarray (2, P, N_r)
+        kappa = w_g n_g of the entries Y_p t_r and conj(Y_p) t_r.
+    v_entries : tuple
+        All the V entries (:attr:`OutputOscillations.v_entries`).
+    v_weights : ndarray (N_v,)
+        ... of the V entries.
+    w_weights : ndarray (2, R, 3)
+        Q_rk per sign of the W entries.
+    """
+
+    inside: object
+    pairs: tuple
+    rest_columns: np.ndarray
+    rest_gamma: np.ndarray
+    rest_gram: np.ndarray
+    y_weights: np.ndarray
+    v_entries: tuple
+    v_weights: np.ndarray
+    w_weights: np.ndarray
+
+
+def _restricted(osc, keep: np.ndarray):
+    """``osc`` on the groups ``keep`` (G,) bool, renumbered in order (the start
+    rest's, then the other carried, come first still); the entries of the
+    other groups are left out (the carried ones by the group -1)."""
+    new = np.full(keep.size, -1, dtype=np.int64)
+    new[keep] = np.arange(int(keep.sum()))
+    cuts = osc.missing_cuts
+    groups, flips, orders = [], [], []
+    vp, vc, vx = osc.v_entries
+    for i in range(len(cuts) - 1):
+        g, f = osc.missing_group[cuts[i]:cuts[i + 1]], osc.missing_flip[cuts[i]:cuts[i + 1]]
+        order = osc.missing_order[i]
+        if i == 3:                          # V: its entries themselves (summed without an order)
+            inside = keep[g]
+            g, f = g[inside], f[inside]
+            vp, vc, vx = vp[inside], vc[inside], vx[inside]
+            order = np.argsort(new[g], kind="stable")
+        else:                               # the others: only the order (entries are positional)
+            order = order[keep[g[order]]]
+        groups.append(new[g])
+        flips.append(f)
+        orders.append(order)
+    sp, sg, sf = osc.single
+    s_in = keep[sg]
+    return dataclasses.replace(
+        osc, v_entries=(vp, vc, vx), rest=osc.rest[keep[:osc.rest.shape[0]]],
+        carried_group=new[osc.carried_group],
+        missing_group=np.concatenate(groups), missing_flip=np.concatenate(flips),
+        missing_cuts=tuple(np.cumsum([0] + [g.size for g in groups]).tolist()),
+        carried_groups=int(keep[:osc.carried_groups].sum()), missing_order=tuple(orders),
+        monomial=osc.monomial[keep], column=osc.column[keep], zero=osc.zero[keep],
+        frequency=osc.frequency[keep], single=(sp[s_in], new[sg[s_in]], sf[s_in]))
+
+
+def outside_groups(osc, model, noisy_columns) -> OutsideGroups:
+    """Split ``osc`` (:func:`covins.vibration.output_oscillations.output_oscillations`)
+    into the inside groups (carried responses and random states, phase-free,
+    single monomials, the columns ``noisy_columns``) and the outside ones."""
+    from covins.vibration.output_oscillations import _random_pairs, _yrho_matrix
+
+    G, P = osc.column.size, osc.monomial.shape[1]
+    sp, sg, sf = osc.single
+    keep = np.zeros(G, dtype=bool)
+    keep[osc.carried_group] = True
+    keep[sg] = True
+    keep[osc.zero] = True
+    keep[np.isin(osc.column, noisy_columns)] = True
+    sigma2 = model.layout.initial_variances
+    w = np.where(keep, 0.0, sigma2[osc.column])
+    cuts = osc.missing_cuts
+    part = [osc.missing_group[cuts[i]:cuts[i + 1]] for i in range(len(cuts) - 1)]
+    kappa = [w[g] * np.bincount(g, minlength=G)[g] for g in part]     # w_g n_g per entry
+    # the closed forms: Y_p rho_m against itself and against the start rest
+    U = _yrho_matrix(osc.rho, part[2], osc.missing_flip[cuts[2]:cuts[3]], G, P)
+    pairs = _random_pairs(U, w, P, osc.rho.shape[1]) + (osc.random_pairs[3],)
+    Gr, nc = osc.rest.shape
+    rest_g = np.nonzero(w[:Gr] > 0)[0]
+    columns = np.unique(osc.column[rest_g])
+    nq = osc.rho.shape[1]
+    gamma = np.zeros((columns.size, nc, 2 * P, nq), dtype=complex)
+    for k, j in enumerate(columns):
+        g = rest_g[osc.column[rest_g] == j]
+        gamma[k] = (np.conj(U[g]).T @ (osc.rest[g] * w[g][:, None])).T.reshape(nc, 2 * P, nq)
+    c = osc.rest[rest_g]
+    gram = ((c.T * w[rest_g]) @ np.conj(c)).real
+    # the bound's entry weights
+    Nr = osc.response[0].size
+    yw = np.stack([kappa[0].reshape(P, Nr), kappa[1].reshape(P, Nr)])
+    env = model.vibration_random
+    famp2 = (np.asarray(env.amplitude, dtype=float).reshape(-1) / 2) ** 2
+    nu = np.tile(2 * np.pi * np.asarray(env.frequency, dtype=float), 3)
+    xh = osc.tilt[1]
+    ww = np.zeros((2, xh.size, 3))
+    for i, s in enumerate((1, -1)):
+        lp, lr = np.nonzero(osc.w_live[i])
+        iv2 = 1.0 / (nu[lp] + s * xh[lr]) ** 2
+        for k in range(3):
+            np.add.at(ww[i, :, k], lr, kappa[4 + i] * famp2[lp] * iv2 ** (k + 1))
+    return OutsideGroups(_restricted(osc, keep), pairs, columns, gamma, gram, yw,
+                         osc.v_entries, kappa[3], ww)
+
+
+def rest_cross_terms(out: OutsideGroups, phi0, Yt, R, n: int):
+    """The start rest against Y_p rho_m over the outside groups,
+    2 Re(M + M^H) with M = Phi sum_aq rest_gamma[:, a, q] (Y~_a R_q)^H, at O
+    outputs (phi0 (O, n_c, n_c), Yt (O, P, n_c, 3), R (O, n_q, n_c)): dP
+    (O, n_c, n_c), each layout column's share (O, n, n_c) and of cov(lat,
+    lon) (O, n), and a bound on its diagonal whatever the tones' phases
+    (O, n_c): each operator Y~_a turns at one tone's frequency, so
+    4 sum_a |M_a,ii|."""
+    O, nc = phi0.shape[0], phi0.shape[1]
+    dP, per, per_ll = np.zeros((O, nc, nc)), np.zeros((O, n, nc)), np.zeros((O, n))
+    bound = np.zeros((O, nc))
+    if not out.rest_columns.size:
+        return dP, per, per_ll, bound
+    Ya = np.concatenate([Yt, np.conj(Yt)], axis=1)                     # (O, 2P, nc, 3)
+    YR = np.conj(R[:, None, :, _ATT] @ np.swapaxes(Ya, 2, 3))          # (O, 2P, nq, nc)
+    _, _, A2, nq = out.rest_gamma.shape
+    for k, j in enumerate(out.rest_columns):
+        left = (phi0 @ out.rest_gamma[k].reshape(nc, -1)).reshape(O, nc, A2, nq)  # Phi Gamma
+        Ma = np.swapaxes(left, 1, 2) @ YR                               # (O, 2P, nc, nc)
+        M = Ma.sum(axis=1)
+        part = 2 * (M + np.conj(np.swapaxes(M, 1, 2))).real
+        dP += part
+        per[:, j] = np.diagonal(part, axis1=1, axis2=2)
+        per_ll[:, j] = part[:, 1, 0]
+        bound += 4 * np.abs(np.diagonal(Ma, axis1=2, axis2=3)).sum(axis=1)
+    return dP, per, per_ll, bound
+
+
+def outside_bound(out: OutsideGroups, model, points, transient_tilt, phi0, y):
+    """The bound on what the outside groups add beyond the closed forms, at O
+    outputs (module docstring): ``points`` (:func:`covins.vibration.output_oscillations._points`),
+    the transients' tilt rows times the responses' amplitudes (O, N_r, 3),
+    Phi(t, 0) (O, n_c, n_c) and y (O, n_c) the closed form's sum_g w_g
+    |E_Y|^2 over the outside groups (half its diagonal). Returns (O, n_c)."""
+    drive, A, (f, nu, Y, V) = points
+    osc = out.inside
+    Yt = Y[..., _ATT]                                                   # (O, P, nc, 3)
+    T = transient_tilt
+    O, Nr = T.shape[:2]
+    TT = (T[:, :, :, None] * np.conj(T)[:, :, None, :]).reshape(O, Nr, 9)   # T_r T_r^H
+    M, Mc = ((w @ TT).reshape(O, -1, 3, 3) for w in out.y_weights)
+    parts = [np.einsum("opik,opkl,opil->oi", Yt, M, np.conj(Yt)).real,
+             np.einsum("opik,opkl,opil->oi", np.conj(Yt), Mc, Yt).real]
+    vp, vc, vx = out.v_entries
+    if vp.size:
+        v = np.stack([V[o][vp, :, vc] for o in range(V.shape[0])]) * vx[None, :, None]
+        parts.append(np.einsum("e,oei->oi", out.v_weights, np.abs(v) ** 2))
+    X = _tilt_monomials(model, drive, A, model.vibration_random, osc.tilt)[3]
+    x2 = np.sum(np.abs(X) ** 2, axis=2)                                 # (O, R)
+    alpha = np.stack([np.broadcast_to(np.isin(np.arange(A.shape[1]), [3, 4, 5]), A.shape[:2]),
+                      np.sum(A[:, :, _VEL] ** 2, axis=2),
+                      np.sum((A @ A)[:, :, _VEL] ** 2, axis=2)], axis=2)  # (O, nc, 3)
+    for ww in out.w_weights:
+        parts.append(3 * np.einsum("oik,ok->oi", alpha, x2 @ ww))
+    root_a = sum(np.sqrt(np.maximum(p, 0.0)) for p in parts)
+    a = root_a ** 2
+    c = np.maximum(np.einsum("oil,lm,oim->oi", phi0, out.rest_gram, phi0), 0.0)
+    y = np.maximum(y, 0.0)
+    return 2 * (a + 2 * np.sqrt(y * a) + 2 * np.sqrt(c * a))
+
