@@ -42,7 +42,9 @@ P_00 over the sources.
 The monomials and their grouping depend on the environment only, so they
 are found once (:func:`output_oscillations`) and the coefficients are
 formed per output by small products, summed per group and put through the
-quadratic form by two compiled passes (:func:`output_terms`). The part
+quadratic form by two compiled passes (:func:`output_terms`); most groups,
+those without a carried response or random state, need only closed forms
+and a bound (:mod:`covins.vibration.outside_groups`). The part
 quadratic in the random states' responses has a closed form over the groups
 (:func:`random_state_terms`). These terms do not accumulate: against the
 sigmas they fall off as the errors grow, the part that grows with the
