@@ -225,7 +225,8 @@ def test_the_tolerance_leaves_out_less_than_it_states(outputs, monkeypatch):
     tolerance (1e-6 of every core variance) against every term at every
     output, every core variance agrees within 1e-6, at whole seconds over
     150 s (measured 6.9e-7, the vertical velocity after 93 s, where the second
-    stage ends: every term over the first 25-32 s, the growing part to
+    stage ends: every term over the first 25-32 s, the outside groups' rest
+    only where its bound is not below the tolerance, the growing part to
     89-96 s) and with eight more outputs at 11.71 + n / 51 s, where the terms
     left out first nearly cancel at every one of them (the stop is judged by
     a bound valid at any phase of the tones: measured 1.0e-7; judged by the
