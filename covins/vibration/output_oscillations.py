@@ -136,6 +136,8 @@ class OutputOscillations:
         The part quadratic in the random states' responses (:func:`random_state_terms`):
         operator pairs (a, a') (a < P: Y_p; a >= P: conj(Y_{a-P})), their
         weights Gamma (B, n_q, n_q) and each random state's coefficient column.
+    yrho : scipy.sparse.csr_matrix (G, 2 P n_q)
+        The entries Y_p rho_m in their groups (:func:`_yrho_matrix`).
     """
 
     response: tuple
@@ -161,6 +163,7 @@ class OutputOscillations:
     frequency: np.ndarray
     single: tuple
     random_pairs: tuple
+    yrho: object
 
 
 def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
@@ -240,8 +243,8 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     single_flip = gexp[single_g, single_p] < 0          # stored as -e_p: conjugate
     lo, hi = nC + missing_cuts[2], nC + missing_cuts[3]                  # the Y_p rho_m
     sigma2 = model.layout.initial_variances
-    pa, pb, gamma = _random_pairs(_yrho_matrix(rho, group[lo:hi], flip[lo:hi], first.size, P),
-                                  sigma2[cols[first]], P, rho.shape[1])
+    U = _yrho_matrix(rho, group[lo:hi], flip[lo:hi], first.size, P)
+    pa, pb, gamma = _random_pairs(U, sigma2[cols[first]], P, rho.shape[1])
     q_column = np.array([j for j, _ in randoms.values()], dtype=np.int64)
     return OutputOscillations((rc, ra), rho, np.array(list(randoms), dtype=np.int64),
                               rho_carried, (np.asarray(vp, np.int64), np.asarray(vc, np.int64),
@@ -253,7 +256,7 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
                               tuple(np.argsort(group[nC + a:nC + b], kind="stable")
                                     for a, b in zip(missing_cuts[:-1], missing_cuts[1:])),
                               gexp, cols[first], zero, gexp @ nu_p,
-                              (single_p, single_g, single_flip), (pa, pb, gamma, q_column))
+                              (single_p, single_g, single_flip), (pa, pb, gamma, q_column), U)
 
 
 def _yrho_matrix(rho, group, flip, G: int, P: int):
@@ -920,29 +923,35 @@ class OutputWindow:
             # the inside groups one by one, the outside ones in closed form and
             # by a bound (covins.vibration.outside_groups)
             out = self.outside
-            full, per_f, ll_f, _, envelope, per_n, ll_n = output_terms(
-                out.inside, self.model, self.flight, times, J, tr, p_x, R, self.sigma2, phi0,
-                points, self.spread, noisy, self.standing_inside)
             og, og_per, og_ll = random_state_terms(self.osc, Yt, R, n, out.pairs)
             rx, rx_per, rx_ll, rx_bound = rest_cross_terms(out, phi0, Yt, R, n)
             rc, ra = self.osc.response
             Ta = np.swapaxes(tr[:, _ATT][:, :, rc] * ra, 1, 2)                # (B, N_r, 3)
             bound = outside_bound(out, self.model, points, Ta, phi0,
                                   np.diagonal(og, axis1=1, axis2=2) / 2)
-            full, per_f, ll_f = full + og + rx + tilt, per_f + og_per + rx_per, ll_f + og_ll + rx_ll
-            envelope = envelope + rx_bound + bound
-            # where the bound is not below the tolerance, every group one by one
-            over = np.nonzero(np.any(bound[:, self.rows] > self.tol * np.abs(total[:, self.rows]),
-                                     axis=1))[0]
-            if over.size:
-                every = output_terms(
-                    self.osc, self.model, self.flight, times[over], J[over], tr[over], p_x[over],
-                    R[over], self.sigma2, phi0[over], _points(self.model, self.flight, times[over]),
-                    self.spread, tuple(x[over] if i else x for i, x in enumerate(noisy)),
-                    self.standing)
-                full[over] = every[0] + tilt[over]
-                per_f[over], ll_f[over], envelope[over] = every[1], every[2], every[4]
-                per_n[over], ll_n[over] = every[5], every[6]
+            over = np.any(bound[:, self.rows] > self.tol * np.abs(total[:, self.rows]), axis=1)
+            full, per_f, ll_f = np.zeros_like(kept), np.zeros_like(per_k), np.zeros_like(ll_k)
+            envelope = np.zeros((rows.size, nc))
+            for at, osc, standing in ((~over, out.inside, self.standing_inside),
+                                      (over, self.osc, self.standing)):
+                if not at.any():
+                    continue
+                # the inside groups one by one, the outside ones in closed form;
+                # where the bound on what that leaves is not below the
+                # tolerance, every group one by one
+                part = output_terms(
+                    osc, self.model, self.flight, times[at], J[at], tr[at], p_x[at], R[at],
+                    self.sigma2, phi0[at], points if at.all() else
+                    _points(self.model, self.flight, times[at]), self.spread,
+                    tuple(x[at] if i else x for i, x in enumerate(noisy)), standing)
+                full[at], per_f[at], ll_f[at], envelope[at] = part[0], part[1], part[2], part[4]
+                per_n[at], ll_n[at] = part[5], part[6]
+            inside = ~over
+            full[inside] += og[inside] + rx[inside]
+            per_f[inside] += og_per[inside] + rx_per[inside]
+            ll_f[inside] += og_ll[inside] + rx_ll[inside]
+            envelope[inside] += rx_bound[inside] + bound[inside]
+            full = full + tilt
         take = np.zeros(rows.size, dtype=int)  # 1: every term, 2: the growing ones, 0: none
         for b in range(rows.size):
             take[b] = self.stage if self.stage < 3 else 0

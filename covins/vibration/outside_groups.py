@@ -92,7 +92,9 @@ class OutsideGroups:
 def _restricted(osc, keep: np.ndarray):
     """``osc`` on the groups ``keep`` (G,) bool, renumbered in order (the start
     rest's, then the other carried, come first still); the entries of the
-    other groups are left out (the carried ones by the group -1)."""
+    other groups are left out (the carried ones by the group -1). Its
+    ``random_pairs`` and ``yrho`` stay those of all the groups
+    (:func:`covins.vibration.output_oscillations.output_terms` uses neither)."""
     new = np.full(keep.size, -1, dtype=np.int64)
     new[keep] = np.arange(int(keep.sum()))
     cuts = osc.missing_cuts
@@ -127,7 +129,7 @@ def outside_groups(osc, model, noisy_columns) -> OutsideGroups:
     """Split ``osc`` (:func:`covins.vibration.output_oscillations.output_oscillations`)
     into the inside groups (carried responses and random states, phase-free,
     single monomials, the columns ``noisy_columns``) and the outside ones."""
-    from covins.vibration.output_oscillations import _random_pairs, _yrho_matrix
+    from covins.vibration.output_oscillations import _random_pairs
 
     G, P = osc.column.size, osc.monomial.shape[1]
     sp, sg, sf = osc.single
@@ -142,7 +144,7 @@ def outside_groups(osc, model, noisy_columns) -> OutsideGroups:
     part = [osc.missing_group[cuts[i]:cuts[i + 1]] for i in range(len(cuts) - 1)]
     kappa = [w[g] * np.bincount(g, minlength=G)[g] for g in part]     # w_g n_g per entry
     # the closed forms: Y_p rho_m against itself and against the start rest
-    U = _yrho_matrix(osc.rho, part[2], osc.missing_flip[cuts[2]:cuts[3]], G, P)
+    U = osc.yrho
     pairs = _random_pairs(U, w, P, osc.rho.shape[1]) + (osc.random_pairs[3],)
     Gr, nc = osc.rest.shape
     rest_g = np.nonzero(w[:Gr] > 0)[0]
