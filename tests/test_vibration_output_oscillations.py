@@ -399,9 +399,11 @@ def test_every_source_of_the_full_model_with_vibration_adds_up():
 @pytest.mark.skipif(oo.njit is None, reason="numba not installed: the numpy twins run")
 def test_compiled_group_kernels_equal_their_numpy_twins():
     """The compiled Y and W sums, the turned sums and the quadratic form (with
-    the phase-free bound) against their numpy twins on random groups, conjugated entries,
-    zero-weight groups and groups without carried terms among them: within
-    1e-13 of each result's largest element (summation order only)."""
+    the phase-free bound) against their numpy twins on random groups,
+    conjugated entries, zero-weight groups and groups without carried terms
+    among them, the sums also with entries of left-out groups (group -1,
+    not in the order): within 1e-13 of each result's largest element
+    (summation order only)."""
     rng = np.random.default_rng(5)
     G, nc, P, R, L, n = 400, 9, 6, 30, 900, 20
     cplx = lambda *shape: rng.normal(size=shape) + 1j * rng.normal(size=shape)  # noqa: E731
@@ -417,11 +419,23 @@ def test_compiled_group_kernels_equal_their_numpy_twins():
     for turn in (oo._turned_sums, oo._turned_sums_numpy):
         turn(sums, groups, omega, 0.93, Z[turn is oo._turned_sums])
     assert np.abs(Z[0] - Z[1]).max() <= 1e-13 * np.abs(Z[1]).max()
+    # a restricted structure (covins.vibration.outside_groups) marks the entries
+    # of the groups it leaves out by the group -1 and leaves them out of the order
+    cut = np.where(rng.random(L) < 0.3, -1, group)
+    kept = rng.permutation(np.nonzero(cut >= 0)[0])
+    values, Z = cplx(L, nc), [start.copy(), start.copy()]
+    oo._group_sums(values, cut, flip, Z[0])
+    oo._group_sums_numpy(values, cut, flip, Z[1])
+    assert np.abs(Z[0] - Z[1]).max() <= 1e-13 * np.abs(Z[1]).max()
     for compiled, twin, args in ((oo._w_sums, oo._w_sums_numpy,
                                   (f, X, tone, row, inv, a1, a2, group, flip,
                                    rng.permutation(L))),
                                  (oo._y_sums, oo._y_sums_numpy,
-                                  (T, Yt, group[:P * R], flip[:P * R], rng.permutation(P * R)))):
+                                  (T, Yt, group[:P * R], flip[:P * R], rng.permutation(P * R))),
+                                 (oo._w_sums, oo._w_sums_numpy,
+                                  (f, X, tone, row, inv, a1, a2, cut, flip, kept)),
+                                 (oo._y_sums, oo._y_sums_numpy,
+                                  (T, Yt, cut[:P * R], flip[:P * R], kept[kept < P * R]))):
         Z = [start.copy(), start.copy()]
         compiled(*args, Z[0])
         twin(*args, Z[1])
