@@ -108,7 +108,10 @@ def test_at_rest_the_turned_vibration_sums_equal_their_recomputation(monkeypatch
     times = 0.93 * np.arange(1.0, 22.0)
     _with_tolerance(monkeypatch, 0.0)
     kw = dict(chunk=8, max_step=1.0, budget=False)
+    turns, turn = [], oo._turned_sums
+    monkeypatch.setattr(oo, "_turned_sums", lambda *a: turns.append(1) or turn(*a))
     turned = propagate(model, flight, times, **kw).core_cov
+    assert len(turns) >= times.size - 1                 # every output after the first
     calls = []
     drive_at = oo._drive_at
     monkeypatch.setattr(oo, "_drive_at", lambda d, o: calls.append(o) or

@@ -57,6 +57,7 @@ exact phase average of fixed-phase runs (tests/test_vibration_sculling.py).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -686,9 +687,10 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
 
 
 def _drive_at(drive, o: int) -> tuple:
-    """The drive's values at its point o, but for the time."""
-    return tuple(getattr(drive, name)[o] for name in
-                 ("lat", "alt", "ground_speed", "vel", "f_n", "c_sn", "f_s", "w_s"))
+    """The drive's values at its point o, every field but the time (the
+    constant ``f2_dc`` whole), so that a field the drive gains is compared too."""
+    return tuple(getattr(drive, f.name) if f.name == "f2_dc" else getattr(drive, f.name)[o]
+                 for f in dataclasses.fields(drive) if f.name != "time")
 
 
 def _points(model, flight, times):

@@ -132,10 +132,9 @@ def outside_groups(osc, model, noisy_columns) -> OutsideGroups:
     from covins.vibration.output_oscillations import _random_pairs
 
     G, P = osc.column.size, osc.monomial.shape[1]
-    sp, sg, sf = osc.single
     keep = np.zeros(G, dtype=bool)
     keep[osc.carried_group] = True
-    keep[sg] = True
+    keep[osc.single[1]] = True
     keep[osc.zero] = True
     keep[np.isin(osc.column, noisy_columns)] = True
     sigma2 = model.layout.initial_variances
