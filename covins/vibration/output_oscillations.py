@@ -672,17 +672,21 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
                                              + Ks[1][:, 0] * vn[:, 1]).real)
             envelope[o] += np.sum(4 * (np.abs(Ks[0]) * np.abs(v0) + np.abs(Ks[1]) * np.abs(v)),
                                   axis=0)
-        # the maps' spread: Y_p(t) Phi T_k x_o against the start's -Phi Y_p(0) (T_k - tbar) x_o
-        if len(spread) and spread[0].size:
-            cols, S, Y0 = spread
-            H = phi0[o][_ATT] @ S[:, :, _ATT]                                # (R, 3, 3)
-            inner = np.einsum("pak,ikl,pbl->iab", Yt[o], H, np.conj(Y0[:, :, _ATT]))
-            M = -2 * (inner @ phi0[o].T).real                                # (R, nc, nc)
-            M = M + np.swapaxes(M, 1, 2)
-            dP[o] += M.sum(axis=0)
-            per[o][cols] += np.diagonal(M, axis1=1, axis2=2)
-            per_ll[o][cols] += M[:, 1, 0]
-            envelope[o] += np.abs(np.diagonal(M, axis1=1, axis2=2)).sum(axis=0)
+    # the maps' spread: Y_p(t) Phi T_k x_o against the start's -Phi Y_p(0) (T_k - tbar) x_o,
+    # inner_i = sum_p Y_p H_i Y_p(0)^H with H_i = Phi[att] S_i[:, att], over the outputs at once
+    if len(spread) and spread[0].size:
+        cols, S, Y0 = spread
+        P = Y0.shape[0]
+        H = phi0[:, None, _ATT] @ S[None, :, :, _ATT]                         # (O, R, 3, 3)
+        YH = Yt[:, None] @ H[:, :, None]                                     # (O, R, P, nc, 3)
+        YH = YH.transpose(0, 1, 3, 2, 4).reshape(O, -1, nc, 3 * P)
+        Y0H = np.conj(Y0[:, :, _ATT]).transpose(0, 2, 1).reshape(3 * P, nc)
+        M = -2 * ((YH @ Y0H) @ np.swapaxes(phi0, 1, 2)[:, None]).real       # (O, R, nc, nc)
+        M = M + np.swapaxes(M, 2, 3)
+        dP += M.sum(axis=1)
+        per[:, cols] += np.diagonal(M, axis1=2, axis2=3)
+        per_ll[:, cols] += M[:, :, 1, 0]
+        envelope += np.abs(np.diagonal(M, axis1=2, axis2=3)).sum(axis=1)
     return dP, per, per_ll, Yt, envelope, per_noise, ll_noise
 
 
