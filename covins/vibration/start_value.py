@@ -142,23 +142,20 @@ def _tone_parts(model, drive, A, env):
     c_sn, a1, a2 = drive.c_sn, A[:, :, _VEL], (A @ A)[:, :, _VEL]
     B = model.evaluate(drive).coupling
     cols = np.nonzero(np.any(B[:, _ATT] != 0, axis=(0, 1)))[0]
-    Bt = B[:, _ATT][:, :, cols]
-    f = np.zeros((N, P, 3), dtype=complex)
-    h = np.zeros(P)
-    Y = np.zeros((N, P, nc, nc), dtype=complex)
-    V = np.zeros((N, P, nc, B.shape[2]), dtype=complex)
     t = np.asarray(drive.time, dtype=float)
-    for a in range(3):
-        for l in range(K):
-            p = a * K + l
-            jn = 1j * nu[l]
-            f[:, p] = c_sn[:, :, a] * (env.amplitude[a, l] / 2 * np.exp(jn * t))[:, None]
-            h[p] = nu[l]
-            x = [_skew(f[:, p] / jn**q) for q in range(1, 5)]
-            Y[:, p, :, _ATT] = neumann_sum(a1, a2, *x[:3])
-            if cols.size:
-                V[:, p][:, :, cols] = -neumann_sum(a1, a2, *(xq @ Bt for xq in x[1:]),
-                                                   weights=(1, 2, 3))
+    axis, tone = np.repeat(np.arange(3), K), np.tile(np.arange(K), 3)   # p = a K + l
+    h = nu[tone]
+    jn = 1j * h
+    amp = np.asarray(env.amplitude, dtype=float)[axis, tone] / 2
+    f = np.swapaxes(c_sn[:, :, axis], 1, 2) * (amp * np.exp(jn * t[:, None]))[..., None]
+    x = [_skew(f / jn[:, None] ** q) for q in range(1, 5)]            # (N, P, 3, 3)
+    Y = np.zeros((N, P, nc, nc), dtype=complex)
+    Y[..., _ATT] = neumann_sum(a1[:, None], a2[:, None], *x[:3])
+    V = np.zeros((N, P, nc, B.shape[2]), dtype=complex)
+    if cols.size:
+        Bt = B[:, None, _ATT][..., cols]                                  # (N, 1, 3, m)
+        V[..., cols] = -neumann_sum(a1[:, None], a2[:, None], *(xq @ Bt for xq in x[1:]),
+                                    weights=(1, 2, 3))
     return f, h, Y, V
 
 
