@@ -705,6 +705,15 @@ def _points(model, flight, times):
     return drive, A, _tone_parts(model, drive, A, model.vibration_random)
 
 
+def _points_at(points, at):
+    """:func:`_points` at a subset ``at`` (index or mask) of its points."""
+    drive, A, (f, nu, Y, V) = points
+    drive = dataclasses.replace(drive, **{fl.name: getattr(drive, fl.name)[at]
+                                          for fl in dataclasses.fields(drive)
+                                          if fl.name != "f2_dc"})
+    return drive, A[at], (f[at], nu, Y[at], V[at])
+
+
 def random_state_terms(osc: OutputOscillations, Yt: np.ndarray, R: np.ndarray, n: int,
                        pairs=None):
     """The part of :func:`output_terms` quadratic in the random states'
@@ -947,8 +956,8 @@ class OutputWindow:
                 # tolerance, every group one by one
                 part = output_terms(
                     osc, self.model, self.flight, times[at], J[at], tr[at], p_x[at], R[at],
-                    self.sigma2, phi0[at], points if at.all() else
-                    _points(self.model, self.flight, times[at]), self.spread,
+                    self.sigma2, phi0[at], points if at.all() else _points_at(points, at),
+                    self.spread,
                     tuple(x[at] if i else x for i, x in enumerate(noisy)), standing)
                 full[at], per_f[at], ll_f[at], envelope[at] = part[0], part[1], part[2], part[4]
                 per_n[at], ll_n[at] = part[5], part[6]
