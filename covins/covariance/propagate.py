@@ -282,6 +282,7 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     # and the slow state's start value (covins.vibration.start_value)
     from covins.vibration.random_phase import (advance_responses, chunk_responses,
                                                random_phase_terms, weight_matrices)
+    from covins.vibration.start_value import carries_start_value, start_value
 
     terms = random_phase_terms(model)
     # single-state sources go through the per-source kernel; a block source
@@ -361,24 +362,34 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     # discretisation (numpy, vectorised) of the next chunk runs in a worker thread
     # while the recursion of this one runs here: numpy and the kernel release the GIL
     # (one BLAS thread: the products are small and batched, and two threads of
-    # our own already share the cores); the random-phase start value is formed
-    # in the other while the first chunk is discretised
+    # our own already share the cores); the random-phase start value and the
+    # recursion's initial state from it are formed in the other while the first
+    # chunk is discretised, and here meanwhile the structure of the output-time
+    # oscillations that does not depend on it
+    maps = alignment_maps(model, flight.sample(np.array([0.0])))
+
+    def started():
+        start = start_value(model, flight, terms)
+        return start, (None if start is None else _initial_state(model, maps, sources, start))
+
     with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(max_workers=2) as pool:
         start_job = None
         if terms is not None and model.vibration_sculling is not None:   # the core coupling too
-            from covins.vibration.start_value import start_value
-
-            start_job = pool.submit(start_value, model, flight, terms)
-        maps = alignment_maps(model, flight.sample(np.array([0.0])))
+            start_job = pool.submit(started)
         base = _initial_state(model, maps, sources)          # the state at t = 0
         if terms is not None:
             weights = weight_matrices(terms, np.diag(base[0])[nc:][terms.affected])
             src_of = {int(j): i for i, j in enumerate(src_state) if not src_noise[i]}
             aff_src = np.array([src_of.get(int(j), -1) for j in terms.affected])
         pending = [pool.submit(discretise, lo) for lo in range(0, steps, chunk)[:2]]
+        skeleton = None
+        if start_job is not None and OUTPUT_TERMS_TOL is not None and carries_start_value(model):
+            from covins.vibration.output_oscillations import window_skeleton
+
+            skeleton = window_skeleton(model, terms)
         # the recursion's initial state: at t = 0, or the slow state's start
-        start = start_job.result() if start_job is not None else None
-        initial = base if start is None else _initial_state(model, maps, sources, start)
+        start, initial = start_job.result() if start_job is not None else (None, None)
+        initial = base if start is None else initial
         P0, src_cc, src_cs, src_ss, roots, block_state, J0, unfactored, entries = initial
         src_cc, src_cs, src_ss, roots = (src_cc[single], src_cs[single], src_ss[single],
                                          roots[single])
@@ -393,7 +404,8 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
 
             window = OutputWindow(model, flight, terms, entries,
                                   sources if budget else None, single, OUTPUT_TERMS_TOL,
-                                  np.arange(nc) if judge_rows is None else judge_rows, p_cs)
+                                  np.arange(nc) if judge_rows is None else judge_rows, p_cs,
+                                  skeleton)
         if record[0] == 0:          # output at t = 0: the initial state
             P00, at0_cc, _, at0_ss, _, at0_blocks, _, _, _ = base
             at0_cc, at0_ss = at0_cc[single], at0_ss[single]

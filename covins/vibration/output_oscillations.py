@@ -68,14 +68,16 @@ from covins.models.core import core_dynamics
 from covins.vibration.oscillatory import refuse_white_inputs
 from covins.vibration.outside_groups import outside_bound, outside_groups, rest_cross_terms
 from covins.vibration.start_value import (_groups, _keys, _random_states, _response_monomials,
-                                          _tilt_monomials, _tilt_spec, _tone_parts, _w_entries)
+                                          _Table, _tilt_monomials, _tilt_spec, _tone_parts,
+                                          _w_entries)
 
 try:  # numba compiles the group sums; without it a numpy form runs
     from numba import njit
 except ImportError:  # pragma: no cover
     njit = None
 
-__all__ = ["OutputOscillations", "OutputWindow", "output_oscillations", "output_terms"]
+__all__ = ["OutputOscillations", "OutputSkeleton", "OutputWindow", "output_oscillations",
+           "output_skeleton", "output_terms"]
 
 _ATT, _VEL = slice(6, 9), slice(3, 6)
 
@@ -167,15 +169,64 @@ class OutputOscillations:
     yrho: object
 
 
-def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
-    """The structure of the output-time oscillations of a random-phase model
-    with the core coupling (``terms``: :func:`covins.vibration.random_phase.random_phase_terms`;
-    ``rest``: the start value's (exponents, columns, coefficients),
-    :attr:`covins.vibration.start_value.StartEntries.rest`; ``v_columns``: the
-    sensor columns (into s) on which V has entries)."""
+@dataclass(frozen=True)
+class OutputSkeleton:
+    """The entries of :class:`OutputOscillations` but the start rest's,
+    grouped (:func:`output_skeleton`): all that does not depend on the start
+    value, so that it can be found while the start value is.
+
+    Attributes
+    ----------
+    response : tuple
+        Column, monomial, amplitude and state of each response monomial
+        (:func:`covins.vibration.start_value._response_monomials`).
+    rho, random_states, rho_carried, v_entries, v_columns, tilt, w_live
+        As in :class:`OutputOscillations`.
+    exponents, columns : ndarray (N, P), (N,)
+        The entries: carried (responses, random states), then missing.
+    carried_cuts, missing_cuts : tuple
+        Where each part starts and ends (the missing ones after the carried).
+    group, flip : ndarray (N,)
+        Each entry's group and whether it is its pair's second.
+    first : ndarray (G,)
+        One entry of each group.
+    keys : ndarray (G, k)
+        Each group's integer keys (:func:`covins.vibration.start_value._keys`).
+    yrho : scipy.sparse.csr_matrix (G, 2 P n_q)
+        The entries Y_p rho_m in their groups (:func:`_yrho_matrix`).
+    random_pairs : tuple
+        As in :class:`OutputOscillations` (the sum over the groups does not
+        depend on their order, and the start rest adds no Y_p rho_m).
+    """
+
+    response: tuple
+    rho: np.ndarray
+    random_states: np.ndarray
+    rho_carried: np.ndarray
+    v_entries: tuple
+    v_columns: np.ndarray
+    tilt: tuple
+    w_live: np.ndarray
+    exponents: np.ndarray
+    columns: np.ndarray
+    carried_cuts: tuple
+    missing_cuts: tuple
+    group: np.ndarray
+    flip: np.ndarray
+    first: np.ndarray
+    keys: np.ndarray
+    yrho: object
+    random_pairs: tuple
+
+
+def output_skeleton(model, terms, v_columns=()) -> OutputSkeleton:
+    """The entries of the output-time oscillations of a random-phase model with
+    the core coupling but the start rest's, grouped (``terms``:
+    :func:`covins.vibration.random_phase.random_phase_terms`; ``v_columns``:
+    the sensor columns (into s) on which V has entries)."""
     env = model.vibration_random
     K = np.asarray(env.frequency).size
-    P, nc = 3 * K, model.n_core
+    P = 3 * K
     eye = np.eye(P, dtype=np.int8)
     rc, rm, ra, rs = _response_monomials(model, terms)       # column, monomial, amplitude, state
     randoms = _random_states(model)
@@ -191,6 +242,7 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     mj = np.array([j for _, j in rows], dtype=np.int64)
     rho_carried = np.nonzero(~_keys(me, mj)[1])[0] if mj.size else np.zeros(0, np.int64)
     # V: a plain column on e_p; a random state's on e_p + m of its polynomial
+    nc = model.n_core
     vp, vc, vx, v_e, v_j = [], [], [], [], []
     for c in v_columns:
         j, poly = randoms.get(nc + c, (nc + c, {(0,) * P: 1.0}))
@@ -205,10 +257,8 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
     nu_p = np.tile(nu, 3)
     w_live = np.stack([np.abs(nu_p[:, None] + s * xh[None, :]) > 1e-9 * nu.max()
                        for s in (1, -1)])
-    re, rcol, rx = rest if len(rest) else (np.zeros((0, P), np.int8), np.zeros(0, np.int64),
-                                            np.zeros((0, nc), complex))
-    carried_e = [rm, me[rho_carried], re]
-    carried_j = [rs, mj[rho_carried], rcol]
+    carried_e = [rm, me[rho_carried]]
+    carried_j = [rs, mj[rho_carried]]
     missing_e = [(s * eye[:, None, :] + rm[None]).reshape(-1, P) for s in (1, -1)]
     missing_j = [np.tile(rs, P)] * 2
     missing_e.append((eye[:, None, :] + me[None]).reshape(-1, P))
@@ -221,43 +271,82 @@ def output_oscillations(model, terms, rest, v_columns=()) -> OutputOscillations:
         missing_j.append(np.tile(xc, P)[w_live[i].reshape(-1)])
     exps = np.concatenate(carried_e + missing_e)
     cols = np.concatenate(carried_j + missing_j)
-    group, flip, first = _groups(exps, cols)
-    nC = sum(len(c) for c in carried_j)
+    group, flip, first, keys = _groups(exps, cols, with_keys=True)
     carried_cuts = tuple(np.cumsum([0] + [len(c) for c in carried_j]).tolist())
-    at = slice(carried_cuts[2], carried_cuts[3])                  # the start rest, summed
-    rank = np.full(first.size, 2)                  # the rest's groups, other carried, the others
-    rank[group[:nC]] = 1
-    rank[group[at]] = 0
+    missing_cuts = tuple(np.cumsum([0] + [len(c) for c in missing_j]).tolist())
+    lo, hi = carried_cuts[-1] + missing_cuts[2], carried_cuts[-1] + missing_cuts[3]  # Y_p rho_m
+    U = _yrho_matrix(rho, group[lo:hi], flip[lo:hi], first.size, P)
+    pa, pb, gamma = _random_pairs(U, model.layout.initial_variances[cols[first]], P,
+                                  rho.shape[1])
+    q_column = np.array([j for j, _ in randoms.values()], dtype=np.int64)
+    return OutputSkeleton((rc, rm, ra, rs), rho, np.array(list(randoms), dtype=np.int64),
+                          rho_carried, (np.asarray(vp, np.int64), np.asarray(vc, np.int64),
+                                        np.asarray(vx, complex)),
+                          np.asarray(sorted(v_columns), dtype=np.int64), tilt, w_live,
+                          exps, cols, carried_cuts, missing_cuts, group, flip, first,
+                          keys[first], U, (pa, pb, gamma, q_column))
+
+
+def output_oscillations(model, terms, rest, v_columns=(), skeleton=None) -> OutputOscillations:
+    """The structure of the output-time oscillations of a random-phase model
+    with the core coupling (``terms``: :func:`covins.vibration.random_phase.random_phase_terms`;
+    ``rest``: the start value's (exponents, columns, coefficients),
+    :attr:`covins.vibration.start_value.StartEntries.rest`; ``v_columns``: the
+    sensor columns (into s) on which V has entries): the start rest's entries
+    looked up among the groups of :func:`output_skeleton` (``skeleton``, if
+    at hand), new groups for those not there, and the groups renumbered so
+    that the start rest's come first, then the other carried ones."""
+    sk = output_skeleton(model, terms, v_columns) if skeleton is None else skeleton
+    P, nc = sk.exponents.shape[1], model.n_core
+    re, rcol, rx = rest if len(rest) else (np.zeros((0, P), np.int8), np.zeros(0, np.int64),
+                                            np.zeros((0, nc), complex))
+    # the rest's groups: those of the skeleton with its pair (+-m, column), new ones else
+    G0 = sk.first.size
+    r_group, r_flip = _Table(None, None, keys=sk.keys).rows(re, rcol)
+    new = r_group < 0
+    exps, cols = sk.exponents[sk.first], sk.columns[sk.first]
+    first_flip = sk.flip[sk.first]
+    if new.any():
+        n_group, n_flip, n_first = _groups(re[new], rcol[new])
+        r_group[new], r_flip[new] = G0 + n_group, n_flip
+        exps = np.concatenate([exps, re[new][n_first]])
+        cols = np.concatenate([cols, rcol[new][n_first]])
+        first_flip = np.concatenate([first_flip, n_flip[n_first]])
+    G = exps.shape[0]
+    nC = sk.carried_cuts[-1]
+    rank = np.full(G, 2, dtype=np.int8)            # the rest's groups, other carried, the others
+    rank[sk.group[:nC]] = 1
+    rank[r_group] = 0
     order = np.argsort(rank, kind="stable")
     renumber = np.empty_like(order)
-    renumber[order] = np.arange(order.size)
-    group, first = renumber[group], first[order]
-    rest_sum = np.zeros((int(np.sum(rank == 0)), nc), dtype=complex)
-    np.add.at(rest_sum, group[at], np.where(flip[at, None], np.conj(rx), rx))
-    carried_cuts = carried_cuts[:3]
-    missing_cuts = tuple(np.cumsum([0] + [len(c) for c in missing_j]).tolist())
-    gexp = exps[first] * np.where(flip[first], -1, 1).astype(np.int8)[:, None]   # canonical
+    renumber[order] = np.arange(G)
+    group, r_group = renumber[sk.group], renumber[r_group]
+    exps, cols, first_flip = exps[order], cols[order], first_flip[order]
+    Gr = int(np.sum(rank == 0))
+    rest_sum = np.zeros((Gr, nc), dtype=complex)
+    np.add.at(rest_sum, r_group, np.where(r_flip[:, None], np.conj(rx), rx))
+    gexp = exps * np.where(first_flip, -1, 1).astype(np.int8)[:, None]   # canonical
     zero = ~np.any(gexp != 0, axis=1)
     nz = np.count_nonzero(gexp, axis=1)
     single_g = np.nonzero((nz == 1) & (np.abs(gexp).sum(axis=1) == 1))[0]
     single_p = np.argmax(np.abs(gexp[single_g]), axis=1)
     single_flip = gexp[single_g, single_p] < 0          # stored as -e_p: conjugate
-    lo, hi = nC + missing_cuts[2], nC + missing_cuts[3]                  # the Y_p rho_m
-    sigma2 = model.layout.initial_variances
-    U = _yrho_matrix(rho, group[lo:hi], flip[lo:hi], first.size, P)
-    pa, pb, gamma = _random_pairs(U, sigma2[cols[first]], P, rho.shape[1])
-    q_column = np.array([j for j, _ in randoms.values()], dtype=np.int64)
-    return OutputOscillations((rc, ra), rho, np.array(list(randoms), dtype=np.int64),
-                              rho_carried, (np.asarray(vp, np.int64), np.asarray(vc, np.int64),
-                                            np.asarray(vx, complex)),
-                              np.asarray(sorted(v_columns), dtype=np.int64), tilt, w_live,
-                              rest_sum, flip[:carried_cuts[2]], flip[nC:],
-                              group[:carried_cuts[2]].copy(), group[nC:].copy(),
-                              carried_cuts, missing_cuts, int(np.sum(rank < 2)),
+    U = sk.yrho
+    if G > G0:                                          # the new groups have no Y_p rho_m
+        U = sparse.vstack([U, sparse.csr_matrix((G - G0, U.shape[1]), dtype=U.dtype)],
+                          format="csr")
+    U = U[order]
+    nu_p = np.tile(2 * np.pi * np.asarray(model.vibration_random.frequency, dtype=float), 3)
+    cuts = sk.missing_cuts
+    rc, _, ra, _ = sk.response
+    return OutputOscillations((rc, ra), sk.rho, sk.random_states, sk.rho_carried,
+                              sk.v_entries, sk.v_columns, sk.tilt, sk.w_live, rest_sum,
+                              sk.flip[:nC], sk.flip[nC:], group[:nC], group[nC:],
+                              sk.carried_cuts, cuts, int(np.sum(rank < 2)),
                               tuple(np.argsort(group[nC + a:nC + b], kind="stable")
-                                    for a, b in zip(missing_cuts[:-1], missing_cuts[1:])),
-                              gexp, cols[first], zero, gexp @ nu_p,
-                              (single_p, single_g, single_flip), (pa, pb, gamma, q_column), U)
+                                    for a, b in zip(cuts[:-1], cuts[1:])),
+                              gexp, cols, zero, gexp @ nu_p,
+                              (single_p, single_g, single_flip), sk.random_pairs, U)
 
 
 def _yrho_matrix(rho, group, flip, G: int, P: int):
@@ -780,6 +869,13 @@ def _generic_drive(model):
                  f_s=sign * [0.9, -1.3, -9.5], w_s=sign * [1e-3, -2e-3, 3e-3])
 
 
+def window_skeleton(model, terms) -> OutputSkeleton:
+    """:func:`output_skeleton` on the sensor columns V reaches at a generic
+    point (:func:`v_columns`): what :class:`OutputWindow` takes, which
+    ``covins.covariance.propagate`` forms while the start value is formed."""
+    return output_skeleton(model, terms, v_columns(model, _generic_drive(model)))
+
+
 class OutputWindow:
     """The propagator's side of the output-time oscillations: the state it
     keeps at each record while the terms matter, and their covariance and
@@ -802,6 +898,8 @@ class OutputWindow:
         The core variances judged against ``tol``.
     p_cs : ndarray (n_c, n_s)
         The recursion's initial P_cs (E[X_0 s(0)] of the noise-driven states).
+    skeleton : OutputSkeleton, optional
+        :func:`window_skeleton`, if at hand.
     """
 
     #: Records in a row below the tolerance that end a stage.
@@ -810,10 +908,11 @@ class OutputWindow:
     #: record either way; stage 2's terms are few small products per record).
     BATCH = (8, 32)
 
-    def __init__(self, model, flight, terms, entries, sources, single, tol, rows, p_cs):
+    def __init__(self, model, flight, terms, entries, sources, single, tol, rows, p_cs,
+                 skeleton=None):
         self.model, self.flight, self.phase_terms = model, flight, terms
-        self.osc = output_oscillations(model, terms, entries.rest,
-                                       v_columns(model, _generic_drive(model)))
+        self.osc = output_oscillations(model, terms, entries.rest, skeleton=(
+            window_skeleton(model, terms) if skeleton is None else skeleton))
         nc, n = model.n_core, model.layout.size
         self.M = terms.n_columns
         self.phi0 = np.eye(nc)

@@ -48,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["StartValue", "StartEntries", "start_value", "start_entries"]
+__all__ = ["StartValue", "StartEntries", "carries_start_value", "start_value", "start_entries"]
 
 _ATT, _VEL = slice(6, 9), slice(3, 6)
 
@@ -336,11 +336,12 @@ def _mix(keys: np.ndarray) -> np.ndarray:
     return out
 
 
-def _groups(exps: np.ndarray, cols: np.ndarray):
+def _groups(exps: np.ndarray, cols: np.ndarray, with_keys: bool = False):
     """Each row's group among the distinct pairs (+-m, column), whether the
     row is its pair's second (its term is conj(c) at the first), and one row
-    of each group: grouped by integer keys (three bits per exponent,
-    |m_i| <= 3) rather than a sort of the rows themselves."""
+    of each group (and, ``with_keys``, each row's keys): grouped by integer
+    keys (three bits per exponent, |m_i| <= 3) rather than a sort of the rows
+    themselves."""
     if exps.size and max(exps.max(), -exps.min()) > 3:
         raise ValueError("phase monomials beyond the third power of a tone")
     keys, flip = _keys(exps, cols)
@@ -355,7 +356,7 @@ def _groups(exps: np.ndarray, cols: np.ndarray):
     new = np.concatenate([[True], ~same])
     group = np.empty(order.size, dtype=np.int64)            # each row's group
     group[order] = np.cumsum(new) - 1
-    return group, flip, order[new]
+    return (group, flip, order[new]) + ((keys,) if with_keys else ())
 
 
 def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
@@ -374,10 +375,11 @@ def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
 
 class _Table:
     """Row lookup of (monomial, column) entries, each pair +-m under its first
-    (by :func:`_keys`): the sorted mixes of their keys, checked on the keys."""
+    (by :func:`_keys`): the sorted mixes of their keys, checked on the keys
+    (``keys``, if at hand, instead of ``exps`` and ``cols``)."""
 
-    def __init__(self, exps: np.ndarray, cols: np.ndarray):
-        self.keys = _keys(exps, cols)[0]
+    def __init__(self, exps: np.ndarray, cols: np.ndarray, keys: np.ndarray | None = None):
+        self.keys = _keys(exps, cols)[0] if keys is None else keys
         mix = _mix(self.keys)
         self.order = np.argsort(mix, kind="stable")
         self.sorted = mix[self.order]
@@ -399,6 +401,13 @@ class _Table:
         row = self.order[at]
         hit = np.all(self.keys[row] == keys, axis=1)
         return np.where(hit, row, -1), flip
+
+
+def carries_start_value(model) -> bool:
+    """Whether the recursion carries the start value (:func:`start_value`):
+    for independent axes; with coherent ones its monomials correlate across
+    axes, and it is not."""
+    return not np.any(np.asarray(model.vibration_random.coherence) > 0)
 
 
 def start_value(model, flight, terms) -> StartValue | None:
@@ -424,7 +433,7 @@ def start_value(model, flight, terms) -> StartValue | None:
     from covins.vibration.random_phase import slaved_responses
 
     env = model.vibration_random
-    if np.any(np.asarray(env.coherence) > 0):
+    if not carries_start_value(model):
         return None
     K = np.asarray(env.frequency).size
     P, nc = 3 * K, model.n_core
