@@ -129,13 +129,15 @@ def test_the_outside_groups_closed_forms_and_bound_hold(case, monkeypatch):
     one, at every output of the first 20 s (vibration-15min's nine tones at
     rest; one tone per axis in the turn to 180). The groups split exactly:
     the inside pass plus a pass over the outside groups alone equals the pass
-    over all of them (to 1e-13 of each variance; measured 1.3e-15); and of
-    the outside pass, what the closed forms (Y_p rho_m against itself and
-    against the start rest) leave is within the bound, at every output and
-    core variance (measured at most 0.010 of the bound at rest, 0.024 in the
-    turn). At rest the bound is below 1e-6 of every judged variance from 8 s
-    on, so those outputs take the inside and the closed forms only (in the
-    turn from 1 s)."""
+    over all of them (to 1e-13 of each variance; measured 5.4e-16 at rest,
+    3.1e-21 in the turn); and of the outside pass, what the closed forms
+    (Y_p rho_m against itself and against the start rest) leave is within
+    the bound, at every output and core variance (measured at most 3.0e-6
+    of the bound at rest, 0.12 in the turn: at rest the start rest's largest
+    groups are inside, and what is left of it is far below its share of the
+    bound). At rest the bound is below 1e-6 of every judged variance from
+    2 s on, so those outputs take the inside and the closed forms only (in
+    the turn from 1 s)."""
     from covins.covariance.outputs import core_rows
     from covins.vibration import outside_groups as og
 
@@ -158,9 +160,8 @@ def test_the_outside_groups_closed_forms_and_bound_hold(case, monkeypatch):
     variance = dict(zip(times, np.diagonal(result.core_cov, axis1=1, axis2=2)))
     window = windows[0]
     out, osc, n = window.outside, window.osc, window.sigma2.size
-    keep = np.zeros(osc.column.size, dtype=bool)         # the inside groups again
-    keep[osc.carried_group] = keep[osc.single[1]] = keep[osc.zero] = True
-    assert out.inside.column.size == keep.sum() < (0.05 if case[0] == "n" else 0.5) * keep.size
+    keep = out.inside_groups
+    assert out.inside.column.size == keep.sum() < (0.15 if case[0] == "n" else 0.7) * keep.size
     outside = og._restricted(osc, ~keep)
     split, ratio, certified, seen = [], [], [], []
     for osc_call, args in calls:
@@ -176,13 +177,13 @@ def test_the_outside_groups_closed_forms_and_bound_hold(case, monkeypatch):
         left = rest - gram - og.rest_cross_terms(out, phi0, Yt, R, n)[0]
         rc, ra = osc.response
         bound = og.outside_bound(out, model, points, np.swapaxes(tr[:, 6:9][:, :, rc] * ra, 1, 2),
-                                 phi0, np.diagonal(gram, axis1=1, axis2=2) / 2)
+                                 phi0)
         ratio.append(np.max(np.abs(np.diagonal(left, axis1=1, axis2=2)) / bound))
         certified += [x for x, b, p in zip(t, bound, P) if np.all(b[rows] <= 1e-6 * p[rows])]
     assert seen == list(times) and max(split) < 1e-13, split
     assert max(ratio) < 1.0, ratio
     if case == "nine tones at rest":
-        assert min(certified) == 8.0 and certified == list(np.arange(8.0, 21.0)), certified
+        assert certified == list(np.arange(2.0, 21.0)), certified
 
 
 def test_random_state_closed_form_equals_its_group_sum():

@@ -1041,8 +1041,7 @@ class OutputWindow:
             rx, rx_per, rx_ll, rx_bound = rest_cross_terms(out, phi0, Yt, R, n)
             rc, ra = self.osc.response
             Ta = np.swapaxes(tr[:, _ATT][:, :, rc] * ra, 1, 2)                # (B, N_r, 3)
-            bound = outside_bound(out, self.model, points, Ta, phi0,
-                                  np.diagonal(og, axis1=1, axis2=2) / 2)
+            bound = outside_bound(out, self.model, points, Ta, phi0)
             over = np.any(bound[:, self.rows] > self.tol * np.abs(total[:, self.rows]), axis=1)
             full, per_f, ll_f = np.zeros_like(kept), np.zeros_like(per_k), np.zeros_like(ll_k)
             envelope = np.zeros((rows.size, nc))

@@ -49,6 +49,11 @@ __all__ = ["OutsideGroups", "outside_groups", "rest_cross_terms", "outside_bound
 
 _ATT, _VEL = slice(6, 9), slice(3, 6)
 
+#: The share of the start rest's energy in each core component that the
+#: outside groups keep (the rest are inside): the bound's rest against the
+#: outside missing terms goes with its square root.
+REST_LEFT = 1e-2
+
 
 @dataclass(frozen=True)
 class OutsideGroups:
@@ -60,6 +65,8 @@ class OutsideGroups:
     inside : OutputOscillations
         The structure restricted to the inside groups (renumbered; the Y and
         W parts keep their entries, only those inside in their orders).
+    inside_groups : ndarray (G,) bool
+        Which groups are inside.
     pairs : tuple
         ``random_pairs`` over the outside groups (:func:`covins.vibration.output_oscillations.random_state_terms`).
     rest_columns : ndarray (J,)
@@ -79,6 +86,7 @@ class OutsideGroups:
     """
 
     inside: object
+    inside_groups: np.ndarray
     pairs: tuple
     rest_columns: np.ndarray
     rest_gamma: np.ndarray
@@ -137,10 +145,29 @@ def outside_groups(osc, model, noisy_columns) -> OutsideGroups:
     keep[osc.single[1]] = True
     keep[osc.zero] = True
     keep[np.isin(osc.column, noisy_columns)] = True
-    sigma2 = model.layout.initial_variances
-    w = np.where(keep, 0.0, sigma2[osc.column])
     cuts = osc.missing_cuts
     part = [osc.missing_group[cuts[i]:cuts[i + 1]] for i in range(len(cuts) - 1)]
+    has_y, has_o = np.zeros(G, dtype=bool), np.zeros(G, dtype=bool)
+    has_y[part[2]] = True
+    for i in (0, 1, 3, 4, 5):
+        has_o[part[i]] = True
+    # a group with both Y_p rho_m and other missing entries: inside (outside,
+    # every group has one or the other, and their product needs no bound)
+    keep |= has_y & has_o
+    # the start rest's largest: its energy sum_g w_g |c_g,k|^2 in each core
+    # component k sits in a few groups, which would make the bound's rest
+    # against E_o loose; inside, the rest of them keep REST_LEFT of it
+    sigma2 = model.layout.initial_variances
+    Gr = osc.rest.shape[0]
+    energy = np.where((has_o & ~keep)[:Gr, None], sigma2[osc.column[:Gr], None], 0.0) * \
+        np.abs(osc.rest) ** 2                                            # (G_r, n_c)
+    for e in energy.T:
+        if not e.any():
+            continue
+        order = np.argsort(e)[::-1]
+        left = np.cumsum(e[order][::-1])[::-1]          # what the groups from each on hold
+        keep[order[:np.count_nonzero(left > REST_LEFT * left[0])]] = True
+    w = np.where(keep, 0.0, sigma2[osc.column])
     kappa = [w[g] * np.bincount(g, minlength=G)[g] for g in part]     # w_g n_g per entry
     # the closed forms: Y_p rho_m against itself and against the start rest
     U = osc.yrho
@@ -153,8 +180,9 @@ def outside_groups(osc, model, noisy_columns) -> OutsideGroups:
     for k, j in enumerate(columns):
         g = rest_g[osc.column[rest_g] == j]
         gamma[k] = (np.conj(U[g]).T @ (osc.rest[g] * w[g][:, None])).T.reshape(nc, 2 * P, nq)
-    c = osc.rest[rest_g]
-    gram = ((c.T * w[rest_g]) @ np.conj(c)).real
+    o_g = rest_g[has_o[rest_g]]                        # the rest against E_o: the bound's
+    c = osc.rest[o_g]
+    gram = ((c.T * w[o_g]) @ np.conj(c)).real
     # the bound's entry weights
     Nr = osc.response[0].size
     yw = np.stack([kappa[0].reshape(P, Nr), kappa[1].reshape(P, Nr)])
@@ -168,7 +196,7 @@ def outside_groups(osc, model, noisy_columns) -> OutsideGroups:
         iv2 = 1.0 / (nu[lp] + s * xh[lr]) ** 2
         for k in range(3):
             np.add.at(ww[i, :, k], lr, kappa[4 + i] * famp2[lp] * iv2 ** (k + 1))
-    return OutsideGroups(_restricted(osc, keep), pairs, columns, gamma, gram, yw,
+    return OutsideGroups(_restricted(osc, keep), keep, pairs, columns, gamma, gram, yw,
                          osc.v_entries, kappa[3], ww)
 
 
@@ -200,12 +228,11 @@ def rest_cross_terms(out: OutsideGroups, phi0, Yt, R, n: int):
     return dP, per, per_ll, bound
 
 
-def outside_bound(out: OutsideGroups, model, points, transient_tilt, phi0, y):
+def outside_bound(out: OutsideGroups, model, points, transient_tilt, phi0):
     """The bound on what the outside groups add beyond the closed forms, at O
     outputs (module docstring): ``points`` (:func:`covins.vibration.output_oscillations._points`),
-    the transients' tilt rows times the responses' amplitudes (O, N_r, 3),
-    Phi(t, 0) (O, n_c, n_c) and y (O, n_c) the closed form's sum_g w_g
-    |E_Y|^2 over the outside groups (half its diagonal). Returns (O, n_c)."""
+    the transients' tilt rows times the responses' amplitudes (O, N_r, 3) and
+    Phi(t, 0) (O, n_c, n_c). Returns (O, n_c)."""
     drive, A, (f, nu, Y, V) = points
     osc = out.inside
     Yt = Y[..., _ATT]                                                   # (O, P, nc, 3)
@@ -229,6 +256,5 @@ def outside_bound(out: OutsideGroups, model, points, transient_tilt, phi0, y):
     root_a = sum(np.sqrt(np.maximum(p, 0.0)) for p in parts)
     a = root_a ** 2
     c = np.maximum(np.einsum("oil,lm,oim->oi", phi0, out.rest_gram, phi0), 0.0)
-    y = np.maximum(y, 0.0)
-    return 2 * (a + 2 * np.sqrt(y * a) + 2 * np.sqrt(c * a))
+    return 2 * (a + 2 * np.sqrt(c * a))
 
