@@ -129,15 +129,14 @@ def test_the_outside_groups_closed_forms_and_bound_hold(case, monkeypatch):
     one, at every output of the first 20 s (vibration-15min's nine tones at
     rest; one tone per axis in the turn to 180). The groups split exactly:
     the inside pass plus a pass over the outside groups alone equals the pass
-    over all of them (to 1e-13 of each variance; measured 5.4e-16 at rest,
-    3.1e-21 in the turn); and of the outside pass, what the closed forms
+    over all of them (to 1e-13 of each variance; measured 4.8e-16 at rest,
+    3.2e-21 in the turn); and of the outside pass, what the closed forms
     (Y_p rho_m against itself and against the start rest) leave is within
     the bound, at every output and core variance (measured at most 3.0e-6
-    of the bound at rest, 0.12 in the turn: at rest the start rest's largest
+    of the bound at rest, 0.23 in the turn: at rest the start rest's largest
     groups are inside, and what is left of it is far below its share of the
-    bound). At rest the bound is below 1e-6 of every judged variance from
-    2 s on, so those outputs take the inside and the closed forms only (in
-    the turn from 1 s)."""
+    bound). The bound is below 1e-6 of every judged variance from the first
+    output on, so every output takes the inside and the closed forms only."""
     from covins.covariance.outputs import core_rows
     from covins.vibration import outside_groups as og
 
@@ -182,8 +181,7 @@ def test_the_outside_groups_closed_forms_and_bound_hold(case, monkeypatch):
         certified += [x for x, b, p in zip(t, bound, P) if np.all(b[rows] <= 1e-6 * p[rows])]
     assert seen == list(times) and max(split) < 1e-13, split
     assert max(ratio) < 1.0, ratio
-    if case == "nine tones at rest":
-        assert certified == list(np.arange(2.0, 21.0)), certified
+    assert certified == list(times), certified
 
 
 def test_random_state_closed_form_equals_its_group_sum():

@@ -1,14 +1,17 @@
 """Random phases: the output-time oscillations outside the carried groups.
 
 Of the 36,000 groups of :mod:`covins.vibration.output_oscillations` (for
-the C-130A's nine tones) some 1,000 hold a carried response or random
-state, or are special (phase-free, single monomials, noise-driven
-columns): the inside S. Outside, a group's carried term is the start rest
-C_g = Phi(t, 0) c_g or none, and its missing one E_g = E_Y + E_o, E_Y the
-closed-form part Y_p rho_m, E_o the rest (Y times the transients, V, W).
-What the outside groups add to a core variance i is
+the C-130A's nine tones) some 3,900 are the inside S: those that hold a
+carried response or random state, the special ones (phase-free, single
+monomials, noise-driven columns), those with both a missing term Y_p rho_m
+and another one, and the start rest's largest (all but ``REST_LEFT`` of
+its energy in each core component: it sits in a few groups). Outside, a
+group's carried term is the start rest C_g = Phi(t, 0) c_g or none, and
+its missing one E_Y, the closed-form part Y_p rho_m, or E_o, the rest (Y
+times the transients, V, W). What the outside groups add to a core
+variance i is
 
-    2 sum_{g not in S} w_g (|E_Y|^2 + 2 Re(C E_Y^*) + |E_o|^2 + 2 Re(E_Y E_o^*) + 2 Re(C E_o^*)),
+    2 sum_{g not in S} w_g (|E_Y|^2 + 2 Re(C E_Y^*) + |E_o|^2 + 2 Re(C E_o^*)),
 
 w_g = sigma^2 of the group's column. The first two terms have closed forms
 over the groups, linear in R_q on both sides (``pairs``: Gamma as in
@@ -16,21 +19,30 @@ over the groups, linear in R_q on both sides (``pairs``: Gamma as in
 ``rest_gamma`` = sum_g w_g c_g conj(u_g,aq), so that
 sum_g w_g C_g E_Y,g^H = Phi sum_aq rest_gamma[:, a, q] (Y~_a R_q)^H);
 the inside groups are formed group by group as before, but over some
-5,000 entries instead of 94,000. The rest is bounded (Cauchy-Schwarz over
+17,000 entries instead of 76,000. The rest is bounded (Cauchy-Schwarz over
 the groups, then over the entries of a group, then the triangle inequality
 over the parts):
 
-    |rho_i| <= 2 (a_i + 2 sqrt(y_i a_i) + 2 sqrt(c_i a_i)),
+    |rho_i| <= 2 (a_i + 2 sqrt(c_i a_i)),
     sqrt(a_i) = sum over the parts of sqrt(sum_e w_g n_g |x_e,i|^2) >= sqrt(sum_g w_g |E_o,g,i|^2),
 
-y_i = sum_g w_g |E_Y,g,i|^2 (the closed form's diagonal), c_i = sum_g w_g
-|C_g,i|^2 = (Phi H Phi^T)_ii with H = sum_g w_g Re(c_g c_g^H), n_g a group's
+c_i = sum_g w_g |C_g,i|^2 = (Phi H Phi^T)_ii over the groups with E_o, H =
+sum_g w_g Re(c_g c_g^H) (a group with both E_Y and E_o is inside, so there
+is no E_Y E_o^* outside; nor are the start rest's largest groups, so that
+H keeps REST_LEFT of its energy), n_g a group's
 entries of the part. The entries' sums need no entries: for Y times a
 transient row T_r, sum_r kappa_pr |Y_p,i . T_r|^2 = Y_p,i M_p Y_p,i^H with
-M_p = sum_r kappa_pr T_r T_r^H; for W, |w_e,i| <= |f_p| |X_r| (|iv| delta_vel(i)
-+ |a1_i| |iv|^2 + |a2_i| |iv|^3), iv = 1 / mu_e, so that its sum is
-3 sum_k alpha_ik sum_r Q_rk |X_r|^2 with Q_rk = sum_e kappa_e |f_p|^2 |iv_e|^2k
-(|f_p| = A_p / 2; alpha = delta_vel, |a1_i|^2, |a2_i|^2). So an output
+M_p = sum_r kappa_pr T_r T_r^H; W's entries, w_e = c iv [on the velocity
+rows] + a1 c iv^2 + a2 c iv^3 with c = f_p x X_r, iv = 1 / (j mu_e) and
+a1, a2 the velocity columns of A and A^2, are three parts, one per power
+of iv. Per component k, |c_k|^2 <= |f_p,perp k|^2 |X_r,perp k|^2 (Cauchy-
+Schwarz on the cross product; perp k: the two other components, and
+|f_p,perp k|^2 = (A_p / 2)^2 (1 - C_s^n[k, a]^2) for the tone's axis a),
+and |a . c|^2 <= (sum_k |a_k|) sum_k |a_k| |c_k|^2, so that the q-th part's
+sum is (sum_k |a_ik|) sum_k |a_ik| S_qk (the first: S_q,i-3 on the velocity
+rows), S_qk = sum_r |X_r,perp k|^2 sum_a (1 - C_s^n[k, a]^2) Q_rqa with
+Q_rqa = sum_e kappa_e (A_p / 2)^2 |iv_e|^(2 q + 2) over the entries of tone
+axis a. So an output
 whose bound is below the tolerance takes the inside, the closed forms and
 no more, in a few small products (:class:`covins.vibration.output_oscillations.OutputWindow`);
 the bound holds whatever the tones' phases at the output.
@@ -52,7 +64,7 @@ _ATT, _VEL = slice(6, 9), slice(3, 6)
 #: The share of the start rest's energy in each core component that the
 #: outside groups keep (the rest are inside): the bound's rest against the
 #: outside missing terms goes with its square root.
-REST_LEFT = 1e-2
+REST_LEFT = 3e-3
 
 
 @dataclass(frozen=True)
@@ -81,8 +93,8 @@ class OutsideGroups:
         All the V entries (:attr:`OutputOscillations.v_entries`).
     v_weights : ndarray (N_v,)
         ... of the V entries.
-    w_weights : ndarray (2, R, 3)
-        Q_rk per sign of the W entries.
+    w_weights : ndarray (2, R, 3, 3)
+        Q_rqa per sign of the W entries.
     """
 
     inside: object
@@ -190,12 +202,13 @@ def outside_groups(osc, model, noisy_columns) -> OutsideGroups:
     famp2 = (np.asarray(env.amplitude, dtype=float).reshape(-1) / 2) ** 2
     nu = np.tile(2 * np.pi * np.asarray(env.frequency, dtype=float), 3)
     xh = osc.tilt[1]
-    ww = np.zeros((2, xh.size, 3))
+    K = nu.size // 3
+    ww = np.zeros((2, xh.size, 3, 3))
     for i, s in enumerate((1, -1)):
         lp, lr = np.nonzero(osc.w_live[i])
         iv2 = 1.0 / (nu[lp] + s * xh[lr]) ** 2
-        for k in range(3):
-            np.add.at(ww[i, :, k], lr, kappa[4 + i] * famp2[lp] * iv2 ** (k + 1))
+        for q in range(3):
+            np.add.at(ww[i, :, q], (lr, lp // K), kappa[4 + i] * famp2[lp] * iv2 ** (q + 1))
     return OutsideGroups(_restricted(osc, keep), keep, pairs, columns, gamma, gram, yw,
                          osc.v_entries, kappa[3], ww)
 
@@ -247,12 +260,17 @@ def outside_bound(out: OutsideGroups, model, points, transient_tilt, phi0):
         v = np.stack([V[o][vp, :, vc] for o in range(V.shape[0])]) * vx[None, :, None]
         parts.append(np.einsum("e,oei->oi", out.v_weights, np.abs(v) ** 2))
     X = _tilt_monomials(model, drive, A, model.vibration_random, osc.tilt)[3]
-    x2 = np.sum(np.abs(X) ** 2, axis=2)                                 # (O, R)
-    alpha = np.stack([np.broadcast_to(np.isin(np.arange(A.shape[1]), [3, 4, 5]), A.shape[:2]),
-                      np.sum(A[:, :, _VEL] ** 2, axis=2),
-                      np.sum((A @ A)[:, :, _VEL] ** 2, axis=2)], axis=2)  # (O, nc, 3)
+    x2 = np.abs(X) ** 2
+    x_perp = np.sum(x2, axis=2, keepdims=True) - x2                     # (O, R, 3)
+    f_perp = 1.0 - drive.c_sn ** 2                         # |f_p,k'|^2 + |f_p,k''|^2 per |f_p|^2
+    a_abs = [np.abs(A[:, :, _VEL]), np.abs((A @ A)[:, :, _VEL])]       # (O, nc, 3)
     for ww in out.w_weights:
-        parts.append(3 * np.einsum("oik,ok->oi", alpha, x2 @ ww))
+        S = np.einsum("rqa,oka,ork->oqk", ww, f_perp, x_perp)           # (O, 3 q, 3 k)
+        parts.append(np.zeros(A.shape[:2]))
+        parts[-1][:, _VEL] = S[:, 0]
+        for q in (1, 2):
+            parts.append(a_abs[q - 1].sum(axis=2) * np.einsum("oik,ok->oi", a_abs[q - 1],
+                                                               S[:, q]))
     root_a = sum(np.sqrt(np.maximum(p, 0.0)) for p in parts)
     a = root_a ** 2
     c = np.maximum(np.einsum("oil,lm,oim->oi", phi0, out.rest_gram, phi0), 0.0)
