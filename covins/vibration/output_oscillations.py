@@ -822,16 +822,16 @@ def random_state_terms(osc: OutputOscillations, Yt: np.ndarray, R: np.ndarray, n
     if not pa.size:
         return dP, per, per_ll
     Ya = np.concatenate([Yt, np.conj(Yt)], axis=1)                     # (O, 2P, nc, 3)
+    u = Ya @ np.swapaxes(R[:, :, _ATT], 1, 2)[:, None]                 # (O, 2P, nc, nq): Y~_a R_q
     B = pa.size
-    left = np.ascontiguousarray(Ya[:, pa])                              # (O, B, nc, 3)
-    right = np.conj(Ya[:, pb]).transpose(0, 2, 1, 3).reshape(O, nc, 3 * B)
-    Rt = R[:, :, _ATT]                                                  # (O, nq, 3)
-    for j in np.unique(q_column):
-        q = q_column == j
-        Rj = Rt[:, q]
-        M = np.swapaxes(Rj, 1, 2)[None] @ (gamma[:, q][:, :, q][:, None] @ Rj[None])  # (B, O, 3, 3)
-        A = (left @ np.swapaxes(M, 0, 1)).transpose(0, 2, 1, 3).reshape(O, nc, 3 * B)
-        part = 2 * (A @ np.swapaxes(right, 1, 2)).real
+    for j in np.unique(q_column):          # Gamma couples the random states of one column
+        q = np.nonzero(q_column == j)[0]
+        uj = u[..., q]
+        # sum over (a, a') of (Y~_a R) Gamma_aa' (Y~_a' R)^H, as one product per output
+        left = np.swapaxes(uj[:, pa], 0, 1).reshape(B, O * nc, q.size) @ gamma[:, q][:, :, q]
+        left = left.reshape(B, O, nc, q.size).transpose(1, 2, 0, 3).reshape(O, nc, B * q.size)
+        right = np.conj(uj[:, pb]).transpose(0, 1, 3, 2).reshape(O, B * q.size, nc)
+        part = 2 * (left @ right).real
         part = 0.5 * (part + np.swapaxes(part, 1, 2))
         dP += part
         per[:, j] = np.diagonal(part, axis1=1, axis2=2)
