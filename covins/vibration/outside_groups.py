@@ -257,7 +257,7 @@ def outside_bound(out: OutsideGroups, model, points, transient_tilt, phi0):
              np.einsum("opik,opkl,opil->oi", np.conj(Yt), Mc, Yt).real]
     vp, vc, vx = out.v_entries
     if vp.size:
-        v = np.stack([V[o][vp, :, vc] for o in range(V.shape[0])]) * vx[None, :, None]
+        v = np.swapaxes(V[:, vp, :, vc], 0, 1) * vx[None, :, None]      # (O, N_v, nc)
         parts.append(np.einsum("e,oei->oi", out.v_weights, np.abs(v) ** 2))
     X = _tilt_monomials(model, drive, A, model.vibration_random, osc.tilt)[3]
     x2 = np.abs(X) ** 2
@@ -265,7 +265,8 @@ def outside_bound(out: OutsideGroups, model, points, transient_tilt, phi0):
     f_perp = 1.0 - drive.c_sn ** 2                         # |f_p,k'|^2 + |f_p,k''|^2 per |f_p|^2
     a_abs = [np.abs(A[:, :, _VEL]), np.abs((A @ A)[:, :, _VEL])]       # (O, nc, 3)
     for ww in out.w_weights:
-        S = np.einsum("rqa,oka,ork->oqk", ww, f_perp, x_perp)           # (O, 3 q, 3 k)
+        S = (np.swapaxes(x_perp, 1, 2) @ ww.reshape(ww.shape[0], 9)).reshape(-1, 3, 3, 3)
+        S = np.einsum("okqa,oka->oqk", S, f_perp)                       # (O, 3 q, 3 k)
         parts.append(np.zeros(A.shape[:2]))
         parts[-1][:, _VEL] = S[:, 0]
         for q in (1, 2):
