@@ -1,7 +1,7 @@
 """Random phases: the output-time oscillations outside the carried groups.
 
 Of the 36,000 groups of :mod:`covins.vibration.output_oscillations` (for
-the C-130A's nine tones) some 3,900 are the inside S: those that hold a
+the C-130A's nine tones) some 4,000 are the inside S: those that hold a
 carried response or random state, the special ones (phase-free, single
 monomials, noise-driven columns), those with both a missing term Y_p rho_m
 and another one, and the start rest's largest (all but ``REST_LEFT`` of
@@ -168,17 +168,16 @@ def outside_groups(osc, model, noisy_columns) -> OutsideGroups:
     keep |= has_y & has_o
     # the start rest's largest: its energy sum_g w_g |c_g,k|^2 in each core
     # component k sits in a few groups, which would make the bound's rest
-    # against E_o loose; inside, the rest of them keep REST_LEFT of it
+    # against E_o loose; inside, by each group's largest share of a
+    # component, until the others keep REST_LEFT of every component
     sigma2 = model.layout.initial_variances
     Gr = osc.rest.shape[0]
     energy = np.where((has_o & ~keep)[:Gr, None], sigma2[osc.column[:Gr], None], 0.0) * \
         np.abs(osc.rest) ** 2                                            # (G_r, n_c)
-    for e in energy.T:
-        if not e.any():
-            continue
-        order = np.argsort(e)[::-1]
-        left = np.cumsum(e[order][::-1])[::-1]          # what the groups from each on hold
-        keep[order[:np.count_nonzero(left > REST_LEFT * left[0])]] = True
+    share = energy / np.maximum(energy.sum(axis=0), np.finfo(float).tiny)
+    order = np.argsort(share.max(axis=1))[::-1]           # by each group's largest share
+    left = np.cumsum(share[order][::-1], axis=0)[::-1]   # what the groups from each on hold
+    keep[order[:np.count_nonzero(np.any(left > REST_LEFT, axis=1))]] = True
     w = np.where(keep, 0.0, sigma2[osc.column])
     kappa = [w[g] * np.bincount(g, minlength=G)[g] for g in part]     # w_g n_g per entry
     # the closed forms: Y_p rho_m against itself and against the start rest
@@ -208,7 +207,8 @@ def outside_groups(osc, model, noisy_columns) -> OutsideGroups:
         lp, lr = np.nonzero(osc.w_live[i])
         iv2 = 1.0 / (nu[lp] + s * xh[lr]) ** 2
         for q in range(3):
-            np.add.at(ww[i, :, q], (lr, lp // K), kappa[4 + i] * famp2[lp] * iv2 ** (q + 1))
+            ww[i, :, q] = np.bincount(lr * 3 + lp // K, kappa[4 + i] * famp2[lp] * iv2 ** (q + 1),
+                                      3 * xh.size).reshape(-1, 3)
     return OutsideGroups(_restricted(osc, keep), keep, pairs, columns, gamma, gram, yw,
                          osc.v_entries, kappa[3], ww)
 
