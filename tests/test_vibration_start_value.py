@@ -86,6 +86,30 @@ def test_start_value_is_the_fixed_phase_start_at_any_phases(case):
     assert worst_y < 1e-12
 
 
+@pytest.mark.parametrize("name", ["vibration-15min", "c130a-vibration"])
+def test_start_value_summed_into_the_output_groups_equals_its_own_grouping(name):
+    """The C-130A's nine tones at rest and at the start of the whole flight:
+    the start value summed into the output-time structure's groups
+    (output_oscillations.start_groups, as the propagator forms it) has the
+    same pairs (+-m, column) as grouping its own entries (_summed: 17,876
+    at rest), each coefficient within 1e-15 of its column's largest
+    (measured 8e-17 at rest, 2.2e-16 in flight: the same sums in another
+    order)."""
+    from covins.vibration.output_oscillations import start_groups, window_skeleton
+
+    study = load_study(name)
+    model = _live_blocks(study.model)
+    terms = random_phase_terms(model)
+    own = start_value(model, study.flight, terms)
+    into = start_value(model, study.flight, terms, start_groups(window_skeleton(model, terms)))
+    a, b = ({(tuple(m), c): x for m, c, x in zip(s.exponents.tolist(), s.column.tolist(),
+                                                   s.coefficient)} for s in (own, into))
+    assert a.keys() == b.keys() and len(a) > 1000
+    scale = np.abs(own.coefficient).max(axis=0)
+    worst = max(float(np.max(np.abs(a[k] - b[k]) / scale)) for k in a)
+    assert worst < 1e-15, worst
+
+
 @pytest.mark.parametrize("phases", ["uniform", "diffusing"])
 def test_random_state_polynomials_carry_the_states_variances(phases):
     """Each ``vibration`` and sculling state is s_j p(alpha): sigma_j^2 E|p|^2

@@ -362,34 +362,29 @@ def propagate(model: ErrorModel, flight, times, *, max_step: float = 5.0,
     # discretisation (numpy, vectorised) of the next chunk runs in a worker thread
     # while the recursion of this one runs here: numpy and the kernel release the GIL
     # (one BLAS thread: the products are small and batched, and two threads of
-    # our own already share the cores); the random-phase start value and the
-    # recursion's initial state from it are formed in the other while the first
-    # chunk is discretised, and here meanwhile the structure of the output-time
-    # oscillations that does not depend on it
+    # our own already share the cores); while the first chunks are discretised,
+    # the random-phase start value and the recursion's initial state from it
+    # are formed here, after the structure of the output-time oscillations
+    # (whose groups the start value's entries are summed into)
     maps = alignment_maps(model, flight.sample(np.array([0.0])))
-
-    def started():
-        start = start_value(model, flight, terms)
-        return start, (None if start is None else _initial_state(model, maps, sources, start))
-
     with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(max_workers=2) as pool:
-        start_job = None
-        if terms is not None and model.vibration_sculling is not None:   # the core coupling too
-            start_job = pool.submit(started)
         base = _initial_state(model, maps, sources)          # the state at t = 0
         if terms is not None:
             weights = weight_matrices(terms, np.diag(base[0])[nc:][terms.affected])
             src_of = {int(j): i for i, j in enumerate(src_state) if not src_noise[i]}
             aff_src = np.array([src_of.get(int(j), -1) for j in terms.affected])
         pending = [pool.submit(discretise, lo) for lo in range(0, steps, chunk)[:2]]
-        skeleton = None
-        if start_job is not None and OUTPUT_TERMS_TOL is not None and carries_start_value(model):
-            from covins.vibration.output_oscillations import window_skeleton
+        skeleton, initial = None, base
+        if terms is not None and model.vibration_sculling is not None:   # the core coupling too
+            if OUTPUT_TERMS_TOL is not None and carries_start_value(model):
+                from covins.vibration.output_oscillations import start_groups, window_skeleton
 
-            skeleton = window_skeleton(model, terms)
-        # the recursion's initial state: at t = 0, or the slow state's start
-        start, initial = start_job.result() if start_job is not None else (None, None)
-        initial = base if start is None else initial
+                skeleton = window_skeleton(model, terms)
+            # the recursion's initial state: the slow state's start
+            start = start_value(model, flight, terms,
+                                None if skeleton is None else start_groups(skeleton))
+            if start is not None:
+                initial = _initial_state(model, maps, sources, start)
         P0, src_cc, src_cs, src_ss, roots, block_state, J0, unfactored, entries = initial
         src_cc, src_cs, src_ss, roots = (src_cc[single], src_cs[single], src_ss[single],
                                          roots[single])

@@ -67,9 +67,9 @@ from covins.covariance.sources import has_noise
 from covins.models.core import core_dynamics
 from covins.vibration.oscillatory import refuse_white_inputs
 from covins.vibration.outside_groups import outside_bound, outside_groups, rest_cross_terms
-from covins.vibration.start_value import (_groups, _keys, _random_states, _response_monomials,
-                                          _Table, _tilt_monomials, _tilt_spec, _tone_parts,
-                                          _w_entries)
+from covins.vibration.start_value import (EntryGroups, _groups, _keys, _random_states,
+                                          _response_monomials, _Table, _tilt_monomials,
+                                          _tilt_spec, _tone_parts, _w_entries)
 
 try:  # numba compiles the group sums; without it a numpy form runs
     from numba import njit
@@ -77,7 +77,7 @@ except ImportError:  # pragma: no cover
     njit = None
 
 __all__ = ["OutputOscillations", "OutputSkeleton", "OutputWindow", "output_oscillations",
-           "output_skeleton", "output_terms"]
+           "output_skeleton", "output_terms", "start_groups"]
 
 _ATT, _VEL = slice(6, 9), slice(3, 6)
 
@@ -190,6 +190,8 @@ class OutputSkeleton:
         Each entry's group and whether it is its pair's second.
     first : ndarray (G,)
         One entry of each group.
+    monomial, column : ndarray (G, P), (G,)
+        Each group's monomial (the first of its pair) and layout column.
     keys : ndarray (G, k)
         Each group's integer keys (:func:`covins.vibration.start_value._keys`).
     yrho : scipy.sparse.csr_matrix (G, 2 P n_q)
@@ -214,6 +216,8 @@ class OutputSkeleton:
     group: np.ndarray
     flip: np.ndarray
     first: np.ndarray
+    monomial: np.ndarray
+    column: np.ndarray
     keys: np.ndarray
     yrho: object
     random_pairs: tuple
@@ -284,7 +288,18 @@ def output_skeleton(model, terms, v_columns=()) -> OutputSkeleton:
                                         np.asarray(vx, complex)),
                           np.asarray(sorted(v_columns), dtype=np.int64), tilt, w_live,
                           exps, cols, carried_cuts, missing_cuts, group, flip, first,
-                          keys[first], U, (pa, pb, gamma, q_column))
+                          exps[first] * np.where(flip[first], -1, 1).astype(np.int8)[:, None],
+                          cols[first], keys[first], U, (pa, pb, gamma, q_column))
+
+
+def start_groups(skeleton: OutputSkeleton) -> EntryGroups:
+    """The skeleton's groups of the start value's entries (its missing parts
+    but Y_p rho_m: Y times the responses per sign, V, W per sign), for
+    :func:`covins.vibration.start_value.start_value` to sum into."""
+    nC, cuts = skeleton.carried_cuts[-1], skeleton.missing_cuts
+    at = [slice(nC + cuts[i], nC + cuts[i + 1]) for i in (0, 1, 3, 4, 5)]
+    return EntryGroups(tuple(skeleton.group[a] for a in at), tuple(skeleton.flip[a] for a in at),
+                       skeleton.v_entries, skeleton.w_live, skeleton.monomial, skeleton.column)
 
 
 def output_oscillations(model, terms, rest, v_columns=(), skeleton=None) -> OutputOscillations:
@@ -298,21 +313,24 @@ def output_oscillations(model, terms, rest, v_columns=(), skeleton=None) -> Outp
     that the start rest's come first, then the other carried ones."""
     sk = output_skeleton(model, terms, v_columns) if skeleton is None else skeleton
     P, nc = sk.exponents.shape[1], model.n_core
-    re, rcol, rx = rest if len(rest) else (np.zeros((0, P), np.int8), np.zeros(0, np.int64),
-                                            np.zeros((0, nc), complex))
-    # the rest's groups: those of the skeleton with its pair (+-m, column), new ones else
+    re, rcol, rx = rest[:3] if len(rest) else (np.zeros((0, P), np.int8),
+                                                np.zeros(0, np.int64), np.zeros((0, nc), complex))
+    # the rest's groups: those of the skeleton with its pair (+-m, column)
+    # (known where the start value was summed into them), new ones else
     G0 = sk.first.size
-    r_group, r_flip = _Table(None, None, keys=sk.keys).rows(re, rcol)
+    r_group = rest[3].copy() if len(rest) > 3 else np.full(rcol.size, -1)
+    r_flip = np.zeros(rcol.size, dtype=bool)
+    look = r_group < 0
+    r_group[look], r_flip[look] = _Table(None, None, keys=sk.keys).rows(re[look], rcol[look])
     new = r_group < 0
-    exps, cols = sk.exponents[sk.first], sk.columns[sk.first]
-    first_flip = sk.flip[sk.first]
+    gexp, cols = sk.monomial, sk.column
     if new.any():
         n_group, n_flip, n_first = _groups(re[new], rcol[new])
         r_group[new], r_flip[new] = G0 + n_group, n_flip
-        exps = np.concatenate([exps, re[new][n_first]])
+        sign = np.where(n_flip[n_first], -1, 1).astype(np.int8)[:, None]
+        gexp = np.concatenate([gexp, re[new][n_first] * sign])
         cols = np.concatenate([cols, rcol[new][n_first]])
-        first_flip = np.concatenate([first_flip, n_flip[n_first]])
-    G = exps.shape[0]
+    G = gexp.shape[0]
     nC = sk.carried_cuts[-1]
     rank = np.full(G, 2, dtype=np.int8)            # the rest's groups, other carried, the others
     rank[sk.group[:nC]] = 1
@@ -321,11 +339,10 @@ def output_oscillations(model, terms, rest, v_columns=(), skeleton=None) -> Outp
     renumber = np.empty_like(order)
     renumber[order] = np.arange(G)
     group, r_group = renumber[sk.group], renumber[r_group]
-    exps, cols, first_flip = exps[order], cols[order], first_flip[order]
+    gexp, cols = gexp[order], cols[order]                   # each group's monomial (canonical)
     Gr = int(np.sum(rank == 0))
     rest_sum = np.zeros((Gr, nc), dtype=complex)
     np.add.at(rest_sum, r_group, np.where(r_flip[:, None], np.conj(rx), rx))
-    gexp = exps * np.where(first_flip, -1, 1).astype(np.int8)[:, None]   # canonical
     zero = ~np.any(gexp != 0, axis=1)
     nz = np.count_nonzero(gexp, axis=1)
     single_g = np.nonzero((nz == 1) & (np.abs(gexp).sum(axis=1) == 1))[0]

@@ -48,7 +48,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["StartValue", "StartEntries", "carries_start_value", "start_value", "start_entries"]
+__all__ = ["EntryGroups", "StartValue", "StartEntries", "carries_start_value", "start_value",
+           "start_entries"]
 
 _ATT, _VEL = slice(6, 9), slice(3, 6)
 
@@ -71,6 +72,8 @@ class StartValue:
         Coefficient of e^{j alpha_p} in Y0.
     random_states : dict
         The states that stand for phase monomials (:func:`_random_states`).
+    group : ndarray (R,) int, optional
+        Each row's group in the :class:`EntryGroups` it was summed into.
     """
 
     exponents: np.ndarray
@@ -78,6 +81,37 @@ class StartValue:
     coefficient: np.ndarray
     tone_y: np.ndarray
     random_states: dict
+    group: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class EntryGroups:
+    """Groups of the start value's entries formed elsewhere (the output-time
+    structure's, :func:`covins.vibration.output_oscillations.start_groups`),
+    so that :func:`start_value` sums into them instead of grouping its
+    entries itself. The entries, in five parts: Y0 Z0 and its conjugate's
+    (P-major over the response monomials of :func:`_response_monomials`),
+    V0 (``v_entries``) and W0 per sign (P-major over the tilt monomials of
+    :func:`_tilt_spec`, those of ``w_live``).
+
+    Attributes
+    ----------
+    group, flip : tuple of ndarray
+        Per part each entry's group and whether it is its pair's second.
+    v_entries : tuple
+        (tone p, sensor column c (into s), coefficient) of each V entry.
+    w_live : ndarray (2, P, R) bool
+        The W entries per sign.
+    exponents, columns : ndarray (G, P), (G,)
+        Each group's monomial (the first of its pair) and layout column.
+    """
+
+    group: tuple
+    flip: tuple
+    v_entries: tuple
+    w_live: np.ndarray
+    exponents: np.ndarray
+    columns: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -98,7 +132,8 @@ class StartEntries:
         The unit responses' start ([Re | Im]).
     rest : tuple
         (exponents, columns, coefficients) of the monomials in the fluctuation
-        that meet no carried term.
+        that meet no carried term, and, where the start value was summed
+        into :class:`EntryGroups`, each one's group there (-1: none).
     tbar : ndarray (n_c, n), optional
         The alignment maps' weighted mean (their core rows): the initial
         core errors' P_sx is Phi(t, 0) tbar sigma^2.
@@ -410,10 +445,11 @@ def carries_start_value(model) -> bool:
     return not np.any(np.asarray(model.vibration_random.coherence) > 0)
 
 
-def start_value(model, flight, terms) -> StartValue | None:
+def start_value(model, flight, terms, groups: EntryGroups | None = None) -> StartValue | None:
     """The start value at t = 0 (module docstring), monomial by monomial;
     None for coherent axes (not carried: its monomials then correlate
-    across axes).
+    across axes). Its entries are summed per pair (+-m, column) by
+    :func:`_summed`, or into ``groups`` where those are at hand.
 
     delta = Y0 (Z0_lin + WV0) - WV0 - Y0 T_c x_o with, at the flight's first
     point (its first phase),
@@ -444,6 +480,7 @@ def start_value(model, flight, terms) -> StartValue | None:
     f, Yp, Vp = f[0], Yp[0], Vp[0]                      # the one point
     a1, a2 = A[0][:, _VEL], (A[0] @ A[0])[:, _VEL]
     parts_e, parts_c, parts_x = [], [], []               # exponents, columns, coefficients
+    yz, wx = [], []                                      # Y0 Z0 and -W0 per sign
 
     # Z0_lin per monomial, from the unit responses' y at t = 0
     y, inverse = slaved_responses(model, terms, flight, t, np.array([1.0]))
@@ -459,6 +496,7 @@ def start_value(model, flight, terms) -> StartValue | None:
             parts_e.append((sign * np.eye(P, dtype=np.int8)[:, None, :] + ze[None]).reshape(-1, P))
             parts_c.append(np.broadcast_to(zc, (P, zc.size)).reshape(-1))
             parts_x.append(coef.reshape(-1, nc))
+            yz.append(parts_x[-1])
     # -V0: single monomials; on a random state z_q = s_j p_q(alpha) the
     # products e_p + m of V_p with p_q's monomials, on s_j
     randoms = _random_states(model)
@@ -491,16 +529,42 @@ def start_value(model, flight, terms) -> StartValue | None:
             parts_e.append((np.eye(P, dtype=np.int8)[:, None, :] + sign * xe[None]).reshape(-1, P))
             parts_c.append(np.broadcast_to(xc, (P, xc.size)).reshape(-1))
             parts_x.append(-w.reshape(-1, nc))
-    if parts_e:
+            wx.append(parts_x[-1])
+    group = None
+    if groups is not None:
+        exps, cols, coef, group = _summed_into(groups, yz, Vp, wx, nc)
+    elif parts_e:
         exps, coef = np.concatenate(parts_e), np.concatenate(parts_x)
         cols = np.concatenate(parts_c)
         keep = np.any(coef != 0, axis=1)
         exps, cols, coef = _summed(exps[keep], cols[keep], coef[keep])
-        coef[~np.any(exps != 0, axis=1)] = coef[~np.any(exps != 0, axis=1)].real   # 2 Re c
     else:
         exps, cols, coef = (np.zeros((0, P), dtype=np.int8), np.zeros(0, dtype=np.int64),
                             np.zeros((0, nc), dtype=complex))
-    return StartValue(exps, cols, coef, Yp, randoms)
+    coef[~np.any(exps != 0, axis=1)] = coef[~np.any(exps != 0, axis=1)].real   # 2 Re c
+    return StartValue(exps, cols, coef, Yp, randoms, group)
+
+
+def _summed_into(groups: EntryGroups, yz, Vp, wx, nc: int):
+    """The start value's entries summed into ``groups``: Y0 Z0 per sign (``yz``)
+    and -W0 per sign (``wx``, over every tilt monomial) as :func:`start_value`
+    forms them, -V0 from V_p at the start (P, n_c, n_s) on the groups' V
+    entries. Returns the groups' (exponents, columns, summed coefficients,
+    index) of those with a term."""
+    vp, vc, vx = groups.v_entries
+    if np.any(np.delete(Vp, vc, axis=2) != 0):
+        raise RuntimeError("V reaches a column the start value's groups left out")
+    none = [np.zeros((0, nc), dtype=complex)] * 2
+    values = [*(yz or none), -Vp[vp, :, vc] * vx[:, None],
+              *(x[live.reshape(-1)] for x, live in zip(wx or none, groups.w_live))]
+    G = groups.columns.size
+    sums = np.zeros((G, nc), dtype=complex)
+    for x, g, f in zip(values, groups.group, groups.flip):
+        x = np.where(f[:, None], np.conj(x), x)
+        for i in range(nc):
+            sums[:, i] += (np.bincount(g, x[:, i].real, G) + 1j * np.bincount(g, x[:, i].imag, G))
+    rows = np.nonzero(np.any(sums != 0, axis=1))[0]
+    return groups.exponents[rows], groups.columns[rows], sums[rows], rows
 
 
 def _random_states(model) -> dict[int, tuple[int, dict]]:
@@ -540,6 +604,7 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
     table = _Table(start.exponents, start.column)
     C = start.coefficient.copy()
     exps, cols = start.exponents, start.column
+    group = start.group
     # -Y_p tbar on the reached columns: added to the entries of the same
     # monomial and column, new entries for the others
     ye = np.repeat(np.eye(P, dtype=np.int8), reach.size, axis=0)
@@ -554,6 +619,8 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
         exps = np.concatenate([exps, ye[~found] * sign])
         cols = np.concatenate([cols, yc[~found]])
         C = np.concatenate([C, yx[~found]])
+        if group is not None:                        # not in the groups: looked up later
+            group = np.concatenate([group, np.full(int(np.sum(~found)), -1)])
         table = _Table(exps, cols)
 
     fluct = np.zeros((n, nc, nc))
@@ -612,6 +679,7 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
         fluct[col] += 2 * (c.T @ np.conj(c)).real
     responses = np.concatenate([J.real, J.imag], axis=1)
     live_rows = np.any(C != 0, axis=1)
+    rest = (exps[live_rows], cols[live_rows], C[live_rows])
     return StartEntries(shift, fluct, regression, responses,
-                        (exps[live_rows], cols[live_rows], C[live_rows]), tbar,
+                        rest + (() if group is None else (group[live_rows],)), tbar,
                         (reach, sigma2[reach, None, None] * spread[reach], start.tone_y))
