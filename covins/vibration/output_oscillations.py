@@ -922,8 +922,10 @@ class OutputWindow:
     #: Records in a row below the tolerance that end a stage.
     RUN = 8
     #: Records formed at once in stage 1 and in stage 2 (the decision is per
-    #: record either way; stage 2's terms are few small products per record).
-    BATCH = (8, 32)
+    #: record either way): no more than a run, which may end the stage (on
+    #: both vibration studies stage 2 ends after its first 8 records, so that
+    #: a batch of 32 formed 24 the stage then left out).
+    BATCH = (8, 8)
 
     def __init__(self, model, flight, terms, entries, sources, single, tol, rows, p_cs,
                  skeleton=None):
