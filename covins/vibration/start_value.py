@@ -558,11 +558,12 @@ def _summed_into(groups: EntryGroups, yz, Vp, wx, nc: int):
     values = [*(yz or none), -Vp[vp, :, vc] * vx[:, None],
               *(x[live.reshape(-1)] for x, live in zip(wx or none, groups.w_live))]
     G = groups.columns.size
-    sums = np.zeros((G, nc), dtype=complex)
-    for x, g, f in zip(values, groups.group, groups.flip):
-        x = np.where(f[:, None], np.conj(x), x)
-        for i in range(nc):
-            sums[:, i] += (np.bincount(g, x[:, i].real, G) + 1j * np.bincount(g, x[:, i].imag, G))
+    x = np.concatenate([np.where(f[:, None], np.conj(v), v) for v, f in zip(values, groups.flip)])
+    g = np.concatenate(groups.group)
+    # one bincount over (group, component, real or imaginary part)
+    at = (g[:, None] * (2 * nc) + np.arange(2 * nc)).reshape(-1)
+    sums = np.bincount(at, np.ascontiguousarray(x).view(float).reshape(-1), G * 2 * nc)
+    sums = sums.view(complex).reshape(G, nc)
     rows = np.nonzero(np.any(sums != 0, axis=1))[0]
     return groups.exponents[rows], groups.columns[rows], sums[rows], rows
 
