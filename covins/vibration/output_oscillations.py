@@ -67,9 +67,9 @@ from covins.covariance.sources import has_noise
 from covins.models.core import core_dynamics
 from covins.vibration.oscillatory import refuse_white_inputs
 from covins.vibration.outside_groups import outside_bound, outside_groups, rest_cross_terms
-from covins.vibration.start_value import (EntryGroups, _groups, _keys, _random_states,
-                                          _response_monomials, _Table, _tilt_monomials,
-                                          _tilt_spec, _tone_parts, _w_entries)
+from covins.vibration.start_value import (EntryGroups, _group_sums, _group_sums_numpy, _groups,
+                                          _keys, _random_states, _response_monomials, _Table,
+                                          _tilt_monomials, _tilt_spec, _tone_parts, _w_entries)
 
 try:  # numba compiles the group sums; without it a numpy form runs
     from numba import njit
@@ -299,7 +299,8 @@ def start_groups(skeleton: OutputSkeleton) -> EntryGroups:
     nC, cuts = skeleton.carried_cuts[-1], skeleton.missing_cuts
     at = [slice(nC + cuts[i], nC + cuts[i + 1]) for i in (0, 1, 3, 4, 5)]
     return EntryGroups(tuple(skeleton.group[a] for a in at), tuple(skeleton.flip[a] for a in at),
-                       skeleton.v_entries, skeleton.w_live, skeleton.monomial, skeleton.column)
+                       skeleton.v_entries, skeleton.w_live, skeleton.monomial, skeleton.column,
+                       skeleton.response, skeleton.tilt)
 
 
 def output_oscillations(model, terms, rest, v_columns=(), skeleton=None) -> OutputOscillations:
@@ -389,33 +390,6 @@ def _random_pairs(U, weight, P: int, nq: int):
     gram = gram.reshape(2 * P, nq, 2 * P, nq).transpose(0, 2, 1, 3)
     pa, pb = np.nonzero(np.any(gram != 0, axis=(2, 3)))
     return pa, pb, gram[pa, pb]
-
-
-def _group_sums_loop(values, group, flip, out):
-    """out[group[e]] += values[e] (its conjugate where flip[e]): the entries'
-    sums per group, a scatter over the entries (those of group -1 left out)."""
-    for e in range(values.shape[0]):
-        g = group[e]
-        if g < 0:
-            continue
-        if flip[e]:
-            for i in range(values.shape[1]):
-                out[g, i] += values[e, i].conjugate()
-        else:
-            for i in range(values.shape[1]):
-                out[g, i] += values[e, i]
-
-
-def _group_sums_numpy(values, group, flip, out):
-    values, group, flip = values[group >= 0], group[group >= 0], flip[group >= 0]
-    v = np.where(flip[:, None], np.conj(values), values)
-    for i in range(values.shape[1]):
-        out[:, i] += (np.bincount(group, v[:, i].real, out.shape[0])
-                      + 1j * np.bincount(group, v[:, i].imag, out.shape[0]))
-
-
-_group_sums = (njit(cache=True, nogil=True)(_group_sums_loop) if njit is not None
-               else _group_sums_numpy)
 
 
 def _y_sums_loop(T, Yt, group, flip, order, Z):

@@ -48,6 +48,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+try:  # numba compiles the group sums; without it a numpy form runs
+    from numba import njit
+except ImportError:  # pragma: no cover
+    njit = None
+
 __all__ = ["EntryGroups", "StartValue", "StartEntries", "carries_start_value", "start_value",
            "start_entries"]
 
@@ -74,6 +79,8 @@ class StartValue:
         The states that stand for phase monomials (:func:`_random_states`).
     group : ndarray (R,) int, optional
         Each row's group in the :class:`EntryGroups` it was summed into.
+    responses : tuple, optional
+        The response monomials (:func:`_response_monomials`) it was formed with.
     """
 
     exponents: np.ndarray
@@ -82,6 +89,7 @@ class StartValue:
     tone_y: np.ndarray
     random_states: dict
     group: np.ndarray | None = None
+    responses: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -104,6 +112,8 @@ class EntryGroups:
         The W entries per sign.
     exponents, columns : ndarray (G, P), (G,)
         Each group's monomial (the first of its pair) and layout column.
+    responses, tilt : tuple
+        :func:`_response_monomials` and :func:`_tilt_spec`, as formed for them.
     """
 
     group: tuple
@@ -112,6 +122,8 @@ class EntryGroups:
     w_live: np.ndarray
     exponents: np.ndarray
     columns: np.ndarray
+    responses: tuple
+    tilt: tuple
 
 
 @dataclass(frozen=True)
@@ -408,6 +420,33 @@ def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
     return exps[first] * sign, cols[first], summed
 
 
+def _group_sums_loop(values, group, flip, out):
+    """out[group[e]] += values[e] (its conjugate where flip[e]): the entries'
+    sums per group, a scatter over the entries (those of group -1 left out)."""
+    for e in range(values.shape[0]):
+        g = group[e]
+        if g < 0:
+            continue
+        if flip[e]:
+            for i in range(values.shape[1]):
+                out[g, i] += values[e, i].conjugate()
+        else:
+            for i in range(values.shape[1]):
+                out[g, i] += values[e, i]
+
+
+def _group_sums_numpy(values, group, flip, out):
+    values, group, flip = values[group >= 0], group[group >= 0], flip[group >= 0]
+    v = np.where(flip[:, None], np.conj(values), values)
+    for i in range(values.shape[1]):
+        out[:, i] += (np.bincount(group, v[:, i].real, out.shape[0])
+                      + 1j * np.bincount(group, v[:, i].imag, out.shape[0]))
+
+
+_group_sums = (njit(cache=True, nogil=True)(_group_sums_loop) if njit is not None
+               else _group_sums_numpy)
+
+
 class _Table:
     """Row lookup of (monomial, column) entries, each pair +-m under its first
     (by :func:`_keys`): the sorted mixes of their keys, checked on the keys
@@ -486,13 +525,14 @@ def start_value(model, flight, terms, groups: EntryGroups | None = None) -> Star
     y, inverse = slaved_responses(model, terms, flight, t, np.array([1.0]))
     M = terms.n_columns
     y0 = y[inverse[0]][:, :M] + 1j * y[inverse[0]][:, M:]                   # (nc, M)
-    zcol, ze, zamp, zc = _response_monomials(model, terms)
+    responses = _response_monomials(model, terms) if groups is None else groups.responses
+    zcol, ze, zamp, zc = responses
     if zcol.size:
         zx = zamp[:, None] * y0[:, zcol].T
         # Y0 Z0: (+-) e_p + theta, Y_p (or its conjugate) on Z's tilt rows
         for sign in (1, -1):
             Ys = Yp if sign > 0 else np.conj(Yp)
-            coef = np.einsum("pij,rj->pri", Ys[:, :, _ATT], zx[:, _ATT])        # (P, R, nc)
+            coef = np.swapaxes(Ys[:, :, _ATT] @ zx[:, _ATT].T, 1, 2)              # (P, R, nc)
             parts_e.append((sign * np.eye(P, dtype=np.int8)[:, None, :] + ze[None]).reshape(-1, P))
             parts_c.append(np.broadcast_to(zc, (P, zc.size)).reshape(-1))
             parts_x.append(coef.reshape(-1, nc))
@@ -516,7 +556,7 @@ def start_value(model, flight, terms, groups: EntryGroups | None = None) -> Star
         parts_c.append(np.full(P * ms.shape[0], j))
         parts_x.append(-(Vp[:, None, :, c] * pc[None, :, None]).reshape(-1, nc))
     # -W0: f_p x X^(+-) / (j mu)^q, Neumann sum in A
-    xe, xh, xc, X = _tilt_monomials(model, drive, A, env)
+    xe, xh, xc, X = _tilt_monomials(model, drive, A, env, None if groups is None else groups.tilt)
     X = X[0]
     if xe.shape[0]:
         phasor = np.exp(1j * xh * t[0])
@@ -542,7 +582,7 @@ def start_value(model, flight, terms, groups: EntryGroups | None = None) -> Star
         exps, cols, coef = (np.zeros((0, P), dtype=np.int8), np.zeros(0, dtype=np.int64),
                             np.zeros((0, nc), dtype=complex))
     coef[~np.any(exps != 0, axis=1)] = coef[~np.any(exps != 0, axis=1)].real   # 2 Re c
-    return StartValue(exps, cols, coef, Yp, randoms, group)
+    return StartValue(exps, cols, coef, Yp, randoms, group, responses)
 
 
 def _summed_into(groups: EntryGroups, yz, Vp, wx, nc: int):
@@ -557,13 +597,9 @@ def _summed_into(groups: EntryGroups, yz, Vp, wx, nc: int):
     none = [np.zeros((0, nc), dtype=complex)] * 2
     values = [*(yz or none), -Vp[vp, :, vc] * vx[:, None],
               *(x[live.reshape(-1)] for x, live in zip(wx or none, groups.w_live))]
-    G = groups.columns.size
-    x = np.concatenate([np.where(f[:, None], np.conj(v), v) for v, f in zip(values, groups.flip)])
-    g = np.concatenate(groups.group)
-    # one bincount over (group, component, real or imaginary part)
-    at = (g[:, None] * (2 * nc) + np.arange(2 * nc)).reshape(-1)
-    sums = np.bincount(at, np.ascontiguousarray(x).view(float).reshape(-1), G * 2 * nc)
-    sums = sums.view(complex).reshape(G, nc)
+    sums = np.zeros((groups.columns.size, nc), dtype=complex)
+    for x, g, f in zip(values, groups.group, groups.flip):
+        _group_sums(np.ascontiguousarray(x), g, f, sums)
     rows = np.nonzero(np.any(sums != 0, axis=1))[0]
     return groups.exponents[rows], groups.columns[rows], sums[rows], rows
 
@@ -633,7 +669,8 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
     C[zero] = 0.0
 
     # the unit responses' monomials: (response column, monomial, amplitude, state)
-    fcol, fold_m, famp, fstate = _response_monomials(model, terms)
+    fcol, fold_m, famp, fstate = (_response_monomials(model, terms) if start.responses is None
+                                  else start.responses)
     J = np.zeros((nc, terms.n_columns), dtype=complex)
     if fcol.size:
         # J_c += sum_theta amp_theta c_theta / W_c (W_c = sum amp^2 over the
@@ -663,12 +700,17 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
         # -Y0 T z_q would need z_q's polynomial too (as V0 has): the maps never
         # reach them (the vibration acts in flight only), so it is not built
         raise ValueError("an alignment map reaches a random vibration state")
-    for q, (j, poly) in start.random_states.items():
-        if sigma2[q] <= 0 or sigma2[j] <= 0:
-            continue
+    live = [(q, j, poly) for q, (j, poly) in start.random_states.items()
+            if sigma2[q] > 0 and sigma2[j] > 0]
+    if live:                                             # every polynomial's rows at once
+        ms = np.concatenate([np.array(list(poly.keys()), dtype=np.int8) for _, _, poly in live])
+        js = np.concatenate([np.full(len(poly), j) for _, j, poly in live])
+        all_rows, all_flips = table.rows(-ms, js)
+        cut = np.cumsum([0] + [len(poly) for _, _, poly in live])
+    for k, (q, j, poly) in enumerate(live):
         # E[delta z_q] / sigma_j^2 = 2 Re sum c_m p_-m, each pair once (at its first)
         pcs = np.array(list(poly.values()), dtype=complex)
-        rows, flips = table.rows(-np.array(list(poly.keys()), dtype=np.int8), j)
+        rows, flips = all_rows[cut[k]:cut[k + 1]], all_flips[cut[k]:cut[k + 1]]
         ok = (rows >= 0) & ~flips
         cross = 2 * (pcs[ok] @ C[rows[ok]]).real
         beta = cross * sigma2[j] / sigma2[q]        # E[delta z_q] / Var z_q
