@@ -222,12 +222,49 @@ def test_monomial_grouping_is_exact_for_many_tones(tones):
         key = (min(tuple(m), tuple(-v for v in m)), c)
         np.testing.assert_allclose(x if tuple(m) == key[0] else np.conj(x), want[key],
                                    rtol=1e-14)
+    from covins.vibration.start_value import _keys, _keys_numpy
+
+    for a, b in zip(_keys(exps, cols), _keys_numpy(exps, cols)):    # compiled and twin
+        np.testing.assert_array_equal(a, b)
     table = _Table(got_e, got_c)
     rows, flips = table.rows(np.concatenate([got_e, -got_e]), np.concatenate([got_c, got_c]))
     n = got_e.shape[0]
     assert np.all(rows == np.tile(np.arange(n), 2))
     nonzero = np.any(got_e != 0, axis=1)
     assert np.all(flips[n:][nonzero] != flips[:n][nonzero])
+
+
+def test_group_runs_compiled_equal_their_numpy_twin_and_catch_a_mix_collision(monkeypatch):
+    """_groups sorts the rows by one integer mix of their keys and then
+    walks the runs of equal mixes (_runs, compiled; _runs_numpy its twin):
+    both give the same groups and starts on 2,000 random keys, and both
+    report a collision (two rows of equal mix but different keys, made by
+    hand) instead of merging them, where _groups then sorts on the keys
+    themselves and still finds the two groups."""
+    from covins.vibration.start_value import _groups, _mix, _runs, _runs_numpy
+
+    rng = np.random.default_rng(5)
+    keys = rng.integers(0, 4, (2000, 3)).astype(np.int64)
+    mix = _mix(keys)
+    order = np.argsort(mix, kind="stable")
+    out = [(np.empty(2000, np.int64), np.empty(2000, bool)) for _ in range(2)]
+    assert _runs(order, mix, keys, *out[0]) and _runs_numpy(order, mix, keys, *out[1])
+    for a, b in zip(*out):
+        np.testing.assert_array_equal(a, b)
+    assert out[0][1].sum() == np.unique(keys, axis=0).shape[0]
+    clash = np.array([[1, 2, 3], [4, 5, 6]], dtype=np.int64)
+    mix = np.zeros(2, dtype=np.int64)                          # equal mixes, different keys
+    for runs in (_runs, _runs_numpy):
+        assert not runs(np.arange(2), mix, clash, np.empty(2, np.int64), np.empty(2, bool))
+    from covins.vibration import start_value as sv
+
+    exps = np.array([[1, 0], [0, 1], [-1, 0], [1, 0]], dtype=np.int8)
+    want = _groups(exps, np.array([4, 4, 4, 5]))
+    monkeypatch.setattr(sv, "_mix", lambda k: np.zeros(k.shape[0], dtype=np.int64))
+    group, flip, first = _groups(exps, np.array([4, 4, 4, 5]))      # every mix collides
+    assert first.size == 3 and group[0] == group[2] != group[1] != group[3] != group[0]
+    np.testing.assert_array_equal(flip, want[1])
+    assert len(set(zip(group.tolist(), want[0].tolist()))) == 3       # the same partition
 
 
 def test_response_folds_use_the_responses_own_weights():

@@ -352,7 +352,7 @@ def _response_monomials(model, terms):
 _DIGITS = 17
 
 
-def _keys(exps: np.ndarray, cols) -> tuple[np.ndarray, np.ndarray]:
+def _keys_numpy(exps: np.ndarray, cols) -> tuple[np.ndarray, np.ndarray]:
     """Integer keys (N, k) of each (monomial pair +-m, column) and whether m
     is its pair's second (the one with the larger keys): the exponents + 3 as
     octal digits, ``_DIGITS`` to a key (so -m has the keys S - k, S those of
@@ -371,6 +371,47 @@ def _keys(exps: np.ndarray, cols) -> tuple[np.ndarray, np.ndarray]:
     flip = differ[rows, first] & (turned[rows, first] < keys[rows, first])
     keys = np.where(flip[:, None], turned, keys).astype(np.int64)
     return np.column_stack([keys, np.broadcast_to(np.asarray(cols, np.int64), flip.shape)]), flip
+
+
+def _keys_loop(exps, cols, keys, turned, flip):
+    """:func:`_keys_numpy` row by row in integers: keys (N, k + 1) and flip
+    (N,) filled, ``turned`` (N, k) scratch for -m's keys."""
+    N, P = exps.shape
+    k = turned.shape[1]
+    for r in range(N):
+        for c in range(k):
+            a, b = 0, 0
+            for i in range(min(P, (c + 1) * _DIGITS) - 1, c * _DIGITS - 1, -1):
+                d = exps[r, i]
+                a = a * 8 + (d + 3)
+                b = b * 8 + (3 - d)
+            keys[r, c], turned[r, c] = a, b
+        f = False
+        for c in range(k):
+            if turned[r, c] != keys[r, c]:
+                f = turned[r, c] < keys[r, c]
+                break
+        flip[r] = f
+        if f:
+            for c in range(k):
+                keys[r, c] = turned[r, c]
+        keys[r, k] = cols[r]
+
+
+_keys_kernel = njit(cache=True, nogil=True)(_keys_loop) if njit is not None else None
+
+
+def _keys(exps: np.ndarray, cols) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_keys_numpy`, compiled where numba is at hand."""
+    if _keys_kernel is None:
+        return _keys_numpy(exps, cols)
+    exps = np.ascontiguousarray(np.atleast_2d(exps), dtype=np.int8)
+    N, P = exps.shape
+    k = max(1, -(-P // _DIGITS))
+    cols = np.ascontiguousarray(np.broadcast_to(np.asarray(cols, np.int64), (N,)))
+    keys, flip = np.empty((N, k + 1), dtype=np.int64), np.empty(N, dtype=bool)
+    _keys_kernel(exps, cols, keys, np.empty((N, k), dtype=np.int64), flip)
+    return keys, flip
 
 
 def _mix(keys: np.ndarray) -> np.ndarray:
@@ -396,14 +437,45 @@ def _groups(exps: np.ndarray, cols: np.ndarray, with_keys: bool = False):
     # equal keys (else the exact sort on all of them)
     mix = _mix(keys)
     order = np.argsort(mix, kind="stable")
-    same = np.diff(mix[order]) == 0
-    if np.any(same & np.any(np.diff(keys[order], axis=0) != 0, axis=1)):
+    group, new = np.empty(order.size, dtype=np.int64), np.empty(order.size, dtype=bool)
+    if not _runs(order, mix, keys, group, new):
         order = np.lexsort(keys.T[::-1])
         same = np.all(np.diff(keys[order], axis=0) == 0, axis=1)
-    new = np.concatenate([[True], ~same])
-    group = np.empty(order.size, dtype=np.int64)            # each row's group
-    group[order] = np.cumsum(new) - 1
+        new = np.concatenate([[True], ~same])
+        group[order] = np.cumsum(new) - 1
     return (group, flip, order[new]) + ((keys,) if with_keys else ())
+
+
+def _runs_numpy(order, mix, keys, group, new) -> bool:
+    """The groups of rows sorted by their keys' mix (``order``): each row's
+    group and whether it starts one (in sorted order); False where two rows
+    of equal mix differ in their keys (nothing filled then)."""
+    same = np.diff(mix[order]) == 0
+    if np.any(same & np.any(np.diff(keys[order], axis=0) != 0, axis=1)):
+        return False
+    new[:] = np.concatenate([[True], ~same])
+    group[order] = np.cumsum(new) - 1
+    return True
+
+
+def _runs_loop(order, mix, keys, group, new) -> bool:
+    g = -1
+    for r in range(order.size):
+        i = order[r]
+        if r > 0 and mix[i] == mix[order[r - 1]]:
+            j = order[r - 1]
+            for c in range(keys.shape[1]):
+                if keys[i, c] != keys[j, c]:
+                    return False
+            new[r] = False
+        else:
+            g += 1
+            new[r] = True
+        group[i] = g
+    return True
+
+
+_runs = njit(cache=True, nogil=True)(_runs_loop) if njit is not None else _runs_numpy
 
 
 def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
