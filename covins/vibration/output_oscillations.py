@@ -343,7 +343,7 @@ def output_oscillations(model, terms, rest, v_columns=(), skeleton=None) -> Outp
     gexp, cols = gexp[order], cols[order]                   # each group's monomial (canonical)
     Gr = int(np.sum(rank == 0))
     rest_sum = np.zeros((Gr, nc), dtype=complex)
-    np.add.at(rest_sum, r_group, np.where(r_flip[:, None], np.conj(rx), rx))
+    _group_sums(np.ascontiguousarray(rx, dtype=complex), r_group, r_flip, rest_sum)
     zero = ~np.any(gexp != 0, axis=1)
     nz = np.count_nonzero(gexp, axis=1)
     single_g = np.nonzero((nz == 1) & (np.abs(gexp).sum(axis=1) == 1))[0]
