@@ -406,6 +406,8 @@ def test_compiled_group_kernels_equal_their_numpy_twins():
     among them, the sums also with entries of left-out groups (group -1,
     not in the order): within 1e-13 of each result's largest element
     (summation order only)."""
+    from covins.vibration import group_sums as gs
+
     rng = np.random.default_rng(5)
     G, nc, P, R, L, n = 400, 9, 6, 30, 900, 20
     cplx = lambda *shape: rng.normal(size=shape) + 1j * rng.normal(size=shape)  # noqa: E731
@@ -418,25 +420,25 @@ def test_compiled_group_kernels_equal_their_numpy_twins():
     sums, groups = cplx(G // 3, nc), rng.permutation(G)[:G // 3]
     omega = rng.normal(0, 3e3, groups.size)
     Z = [start.copy(), start.copy()]
-    for turn in (oo._turned_sums, oo._turned_sums_numpy):
-        turn(sums, groups, omega, 0.93, Z[turn is oo._turned_sums])
+    for turn in (gs._turned_sums, gs._turned_sums_numpy):
+        turn(sums, groups, omega, 0.93, Z[turn is gs._turned_sums])
     assert np.abs(Z[0] - Z[1]).max() <= 1e-13 * np.abs(Z[1]).max()
     # a restricted structure (covins.vibration.outside_groups) marks the entries
     # of the groups it leaves out by the group -1 and leaves them out of the order
     cut = np.where(rng.random(L) < 0.3, -1, group)
     kept = rng.permutation(np.nonzero(cut >= 0)[0])
     values, Z = cplx(L, nc), [start.copy(), start.copy()]
-    oo._group_sums(values, cut, flip, Z[0])
-    oo._group_sums_numpy(values, cut, flip, Z[1])
+    gs._group_sums(values, cut, flip, Z[0])
+    gs._group_sums_numpy(values, cut, flip, Z[1])
     assert np.abs(Z[0] - Z[1]).max() <= 1e-13 * np.abs(Z[1]).max()
-    for compiled, twin, args in ((oo._w_sums, oo._w_sums_numpy,
+    for compiled, twin, args in ((gs._w_sums, gs._w_sums_numpy,
                                   (f, X, tone, row, inv, a1, a2, group, flip,
                                    rng.permutation(L))),
-                                 (oo._y_sums, oo._y_sums_numpy,
+                                 (gs._y_sums, gs._y_sums_numpy,
                                   (T, Yt, group[:P * R], flip[:P * R], rng.permutation(P * R))),
-                                 (oo._w_sums, oo._w_sums_numpy,
+                                 (gs._w_sums, gs._w_sums_numpy,
                                   (f, X, tone, row, inv, a1, a2, cut, flip, kept)),
-                                 (oo._y_sums, oo._y_sums_numpy,
+                                 (gs._y_sums, gs._y_sums_numpy,
                                   (T, Yt, cut[:P * R], flip[:P * R], kept[kept < P * R]))):
         Z = [start.copy(), start.copy()]
         compiled(*args, Z[0])

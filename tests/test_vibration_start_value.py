@@ -93,7 +93,8 @@ def test_start_value_summed_into_the_output_groups_equals_its_own_grouping(name)
     (output_oscillations.start_groups, as the propagator forms it) has the
     same pairs (+-m, column) as grouping its own entries (_summed: 17,876
     at rest), each coefficient within 1e-15 of its column's largest
-    (measured: equal, both by bincount in the entries' order)."""
+    (measured 3.2e-16 at rest, 3.4e-17 in flight: the compiled passes form
+    the entries in another order of operations)."""
     from covins.vibration.output_oscillations import start_groups, window_skeleton
 
     study = load_study(name)

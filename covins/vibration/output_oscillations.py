@@ -67,9 +67,10 @@ from covins.covariance.sources import has_noise
 from covins.models.core import core_dynamics
 from covins.vibration.oscillatory import refuse_white_inputs
 from covins.vibration.outside_groups import outside_bound, outside_groups, rest_cross_terms
-from covins.vibration.start_value import (EntryGroups, _group_sums, _group_sums_numpy, _groups,
-                                          _keys, _random_states, _response_monomials, _Table,
-                                          _tilt_monomials, _tilt_spec, _tone_parts, _w_entries)
+from covins.vibration.group_sums import _group_sums, _turned_sums, _w_sums, _y_sums
+from covins.vibration.start_value import (EntryGroups, _groups, _keys, _random_states,
+                                          _response_monomials, _Table, _tilt_monomials,
+                                          _tilt_spec, _tone_parts)
 
 try:  # numba compiles the group sums; without it a numpy form runs
     from numba import njit
@@ -392,67 +393,6 @@ def _random_pairs(U, weight, P: int, nq: int):
     return pa, pb, gram[pa, pb]
 
 
-def _y_sums_loop(T, Yt, group, flip, order, Z):
-    """The entries Y_p t_r (p-major: entry p N_r + r) summed into their groups,
-    Z[group[e]] += (Yt[p] t_r) (conjugated where flip[e]), with ``Yt``
-    (P, 3, n_c) Y_p on the tilt columns (or their conjugates), transposed,
-    and ``T`` (N_r, 3) the tilt rows t_r (the transients' or rho_m's); the
-    entries taken in ``order``."""
-    Nr, nc = T.shape[0], Yt.shape[2]
-    for e in order:
-        p, r = e // Nr, e % Nr
-        g = group[e]
-        t0, t1, t2 = T[r, 0], T[r, 1], T[r, 2]
-        for i in range(nc):
-            w = t0 * Yt[p, 0, i] + t1 * Yt[p, 1, i] + t2 * Yt[p, 2, i]
-            Z[g, i] += w.conjugate() if flip[e] else w
-
-
-def _y_sums_numpy(T, Yt, group, flip, order, Z):
-    _group_sums_numpy((T[None] @ Yt).reshape(-1, Yt.shape[2]), group, flip, Z)
-
-
-_y_sums = njit(cache=True, nogil=True)(_y_sums_loop) if njit is not None else _y_sums_numpy
-
-
-def _w_sums_loop(f, X, tone, row, inv, a1, a2, group, flip, order, Z):
-    """The W entries summed into their groups, Z[group[l]] += w_l (conjugated
-    where flip[l]), with c = f_p x X_r for the entry's tone p and tilt
-    monomial r and iv = 1 / (j mu):
-    w = A[:, vel] c iv^2 + (A^2)[:, vel] c iv^3, plus c iv on the velocity rows
-    (a1, a2: the velocity columns of A and A^2), the entries taken in ``order``."""
-    nc = a1.shape[0]
-    c2, c3 = np.empty(3, dtype=np.complex128), np.empty(3, dtype=np.complex128)
-    for e in order:
-        fp, x = f[tone[e]], X[row[e]]
-        iv = inv[e]
-        iv2 = iv * iv
-        iv3 = iv2 * iv
-        c0 = fp[1] * x[2] - fp[2] * x[1]
-        c1 = fp[2] * x[0] - fp[0] * x[2]
-        cz = fp[0] * x[1] - fp[1] * x[0]
-        c2[0], c2[1], c2[2] = c0 * iv2, c1 * iv2, cz * iv2
-        c3[0], c3[1], c3[2] = c0 * iv3, c1 * iv3, cz * iv3
-        g = group[e]
-        for i in range(nc):
-            w = (a1[i, 0] * c2[0] + a1[i, 1] * c2[1] + a1[i, 2] * c2[2]
-                 + a2[i, 0] * c3[0] + a2[i, 1] * c3[1] + a2[i, 2] * c3[2])
-            if i == 3:
-                w += c0 * iv
-            elif i == 4:
-                w += c1 * iv
-            elif i == 5:
-                w += cz * iv
-            Z[g, i] += w.conjugate() if flip[e] else w
-
-
-def _w_sums_numpy(f, X, tone, row, inv, a1, a2, group, flip, order, Z):
-    _group_sums_numpy(_w_entries(np.cross(f[tone], X[row]), inv, a1, a2), group, flip, Z)
-
-
-_w_sums = njit(cache=True, nogil=True)(_w_sums_loop) if njit is not None else _w_sums_numpy
-
-
 def _form_loop(Z, Cg, Z2, weight, column, dP, per, per_ll, envelope):
     """Over the groups, sum_g w_g Re(Z_g Z_g^H - C_g C_g^H) into dP (lower
     triangle), per layout column the diagonal (per) and the (1, 0) element
@@ -509,24 +449,6 @@ def _form_numpy(Z, Cg, Z2, weight, column, dP, per, per_ll, envelope):
 
 
 _form = njit(cache=True, nogil=True)(_form_loop) if njit is not None else _form_numpy
-
-
-def _turned_sums_loop(sums, groups, frequency, dt, Z):
-    """Z[groups[k]] += sums[k] e^{j frequency[k] dt}: group sums formed dt
-    earlier, turned by their monomials' phasors."""
-    for k in range(groups.size):
-        ph = np.exp(1j * frequency[k] * dt)
-        g = groups[k]
-        for i in range(sums.shape[1]):
-            Z[g, i] += sums[k, i] * ph
-
-
-def _turned_sums_numpy(sums, groups, frequency, dt, Z):
-    Z[groups] += sums * np.exp(1j * frequency * dt)[:, None]
-
-
-_turned_sums = (njit(cache=True, nogil=True)(_turned_sums_loop) if njit is not None
-                else _turned_sums_numpy)
 
 
 def v_columns(model, drive) -> np.ndarray:

@@ -48,7 +48,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-try:  # numba compiles the group sums; without it a numpy form runs
+from covins.vibration.group_sums import _group_sums, _w_entries, _w_sums, _y_sums
+
+try:  # numba compiles the grouping's keys; without it a numpy form runs
     from numba import njit
 except ImportError:  # pragma: no cover
     njit = None
@@ -204,16 +206,6 @@ def _tone_parts(model, drive, A, env):
         V[..., cols] = -neumann_sum(a1[:, None], a2[:, None], *(xq @ Bt for xq in x[1:]),
                                     weights=(1, 2, 3))
     return f, h, Y, V
-
-
-def _w_entries(cross, inv, a1, a2):
-    """The W entries sum_q A^{q-1} c / (j mu)^q, q = 1..3, of the cross
-    products c = f_p x X (..., 3) with inv = 1 / (j mu) (...), a1, a2 the
-    velocity columns of A and A^2: (..., n_c)."""
-    from covins.vibration.oscillatory import neumann_sum
-
-    c = (cross * inv[..., None])[..., None]                             # (..., 3, 1)
-    return neumann_sum(a1, a2, c, c * inv[..., None, None], c * inv[..., None, None] ** 2)[..., 0]
 
 
 def _tilt_monomials(model, drive, A, env, spec=None):
@@ -492,33 +484,6 @@ def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
     return exps[first] * sign, cols[first], summed
 
 
-def _group_sums_loop(values, group, flip, out):
-    """out[group[e]] += values[e] (its conjugate where flip[e]): the entries'
-    sums per group, a scatter over the entries (those of group -1 left out)."""
-    for e in range(values.shape[0]):
-        g = group[e]
-        if g < 0:
-            continue
-        if flip[e]:
-            for i in range(values.shape[1]):
-                out[g, i] += values[e, i].conjugate()
-        else:
-            for i in range(values.shape[1]):
-                out[g, i] += values[e, i]
-
-
-def _group_sums_numpy(values, group, flip, out):
-    values, group, flip = values[group >= 0], group[group >= 0], flip[group >= 0]
-    v = np.where(flip[:, None], np.conj(values), values)
-    for i in range(values.shape[1]):
-        out[:, i] += (np.bincount(group, v[:, i].real, out.shape[0])
-                      + 1j * np.bincount(group, v[:, i].imag, out.shape[0]))
-
-
-_group_sums = (njit(cache=True, nogil=True)(_group_sums_loop) if njit is not None
-               else _group_sums_numpy)
-
-
 class _Table:
     """Row lookup of (monomial, column) entries, each pair +-m under its first
     (by :func:`_keys`): the sorted mixes of their keys, checked on the keys
@@ -583,35 +548,74 @@ def start_value(model, flight, terms, groups: EntryGroups | None = None) -> Star
     if not carries_start_value(model):
         return None
     K = np.asarray(env.frequency).size
-    P, nc = 3 * K, model.n_core
+    P = 3 * K
     t = np.array([0.0])
     drive = model.drive(flight.sample(t, phase=0))
     A = core_dynamics(drive, model.earth, model.baro)
     f, nu_p, Yp, Vp = _tone_parts(model, drive, A, env)
     f, Yp, Vp = f[0], Yp[0], Vp[0]                      # the one point
     a1, a2 = A[0][:, _VEL], (A[0] @ A[0])[:, _VEL]
-    parts_e, parts_c, parts_x = [], [], []               # exponents, columns, coefficients
-    yz, wx = [], []                                      # Y0 Z0 and -W0 per sign
-
     # Z0_lin per monomial, from the unit responses' y at t = 0
     y, inverse = slaved_responses(model, terms, flight, t, np.array([1.0]))
     M = terms.n_columns
     y0 = y[inverse[0]][:, :M] + 1j * y[inverse[0]][:, M:]                   # (nc, M)
     responses = _response_monomials(model, terms) if groups is None else groups.responses
     zcol, ze, zamp, zc = responses
-    if zcol.size:
-        zx = zamp[:, None] * y0[:, zcol].T
-        # Y0 Z0: (+-) e_p + theta, Y_p (or its conjugate) on Z's tilt rows
-        for sign in (1, -1):
-            Ys = Yp if sign > 0 else np.conj(Yp)
-            coef = np.swapaxes(Ys[:, :, _ATT] @ zx[:, _ATT].T, 1, 2)              # (P, R, nc)
-            parts_e.append((sign * np.eye(P, dtype=np.int8)[:, None, :] + ze[None]).reshape(-1, P))
-            parts_c.append(np.broadcast_to(zc, (P, zc.size)).reshape(-1))
-            parts_x.append(coef.reshape(-1, nc))
-            yz.append(parts_x[-1])
+    zx = zamp[:, None] * y0[:, zcol].T
+    randoms = _random_states(model)
+    xe, xh, xc, X = _tilt_monomials(model, drive, A, env, None if groups is None else groups.tilt)
+    Xs = [X[0], np.conj(X[0])]                          # X^(+-) at t = 0
+    group = None
+    if groups is not None:
+        exps, cols, coef, group = _summed_into(groups, zx, Yp, Vp, f, Xs, nu_p, xh, a1, a2)
+    else:
+        exps, cols, coef = _own_sums(model, P, zx, ze, zc, Yp, Vp, randoms, f, Xs, nu_p,
+                                     xe, xh, xc, a1, a2)
+    coef[~np.any(exps != 0, axis=1)] = coef[~np.any(exps != 0, axis=1)].real   # 2 Re c
+    return StartValue(exps, cols, coef, Yp, randoms, group, responses)
+
+
+def _summed_into(groups: EntryGroups, zx, Yp, Vp, f, Xs, nu_p, xh, a1, a2):
+    """The start value's entries summed into ``groups`` by the compiled passes
+    of :mod:`covins.vibration.group_sums` as they form them: Y0 Z0 per sign
+    (Y_p or its conjugate on the responses' tilt rows ``zx`` (R_z, n_c)),
+    -V0 on the groups' V entries, -W0 per sign (f_p x X^(+-) at the live
+    pairs, ``Xs`` X^(+-) at the start). Returns the groups' (exponents,
+    columns, summed coefficients, index) of those with a term."""
+    nc = Yp.shape[1]
+    vp, vc, vx = groups.v_entries
+    if np.any(np.delete(Vp, vc, axis=2) != 0):
+        raise RuntimeError("V reaches a column the start value's groups left out")
+    sums = np.zeros((groups.columns.size, nc), dtype=complex)
+    T = np.ascontiguousarray(zx[:, _ATT])
+    for i, Ys in enumerate((Yp, np.conj(Yp))):
+        YtT = np.ascontiguousarray(np.swapaxes(Ys[:, :, _ATT], 1, 2))            # (P, 3, nc)
+        _y_sums(T, YtT, groups.group[i], groups.flip[i], np.arange(groups.group[i].size), sums)
+    _group_sums(np.ascontiguousarray(-Vp[vp, :, vc] * vx[:, None]), groups.group[2],
+                groups.flip[2], sums)
+    for i, sign in enumerate((1, -1)):
+        lp, lr = np.nonzero(groups.w_live[i])
+        inv = 1.0 / (1j * (nu_p[lp] + sign * xh[lr]))
+        _w_sums(np.ascontiguousarray(-f), np.ascontiguousarray(Xs[i]), lp, lr, inv,
+                np.ascontiguousarray(a1), np.ascontiguousarray(a2), groups.group[3 + i],
+                groups.flip[3 + i], np.arange(lp.size), sums)
+    rows = np.nonzero(np.any(sums != 0, axis=1))[0]
+    return groups.exponents[rows], groups.columns[rows], sums[rows], rows
+
+
+def _own_sums(model, P, zx, ze, zc, Yp, Vp, randoms, f, Xs, nu_p, xe, xh, xc, a1, a2):
+    """The start value's entries (as :func:`_summed_into` forms them), each
+    pair (+-m, column) summed by :func:`_summed`: exponents, columns and
+    coefficients."""
+    nc = model.n_core
+    parts_e, parts_c, parts_x = [], [], []               # exponents, columns, coefficients
+    # Y0 Z0: (+-) e_p + theta, Y_p (or its conjugate) on Z's tilt rows
+    for sign, Ys in ((1, Yp), (-1, np.conj(Yp))):
+        parts_e.append((sign * np.eye(P, dtype=np.int8)[:, None, :] + ze[None]).reshape(-1, P))
+        parts_c.append(np.broadcast_to(zc, (P, zc.size)).reshape(-1))
+        parts_x.append(np.swapaxes(Ys[:, :, _ATT] @ zx[:, _ATT].T, 1, 2).reshape(-1, nc))
     # -V0: single monomials; on a random state z_q = s_j p_q(alpha) the
     # products e_p + m of V_p with p_q's monomials, on s_j
-    randoms = _random_states(model)
     vcols = np.nonzero(np.any(Vp != 0, axis=(0, 1)))[0]
     plain = np.array([c for c in vcols if nc + c not in randoms], dtype=np.int64)
     if plain.size:
@@ -628,52 +632,20 @@ def start_value(model, flight, terms, groups: EntryGroups | None = None) -> Star
         parts_c.append(np.full(P * ms.shape[0], j))
         parts_x.append(-(Vp[:, None, :, c] * pc[None, :, None]).reshape(-1, nc))
     # -W0: f_p x X^(+-) / (j mu)^q, Neumann sum in A
-    xe, xh, xc, X = _tilt_monomials(model, drive, A, env, None if groups is None else groups.tilt)
-    X = X[0]
-    if xe.shape[0]:
-        phasor = np.exp(1j * xh * t[0])
-        for sign in (1, -1):
-            Xs = X * phasor[:, None] if sign > 0 else np.conj(X * phasor[:, None])
-            mu = nu_p[:, None] + sign * xh[None, :]                          # (P, R)
-            ok = np.abs(mu) > 1e-9 * nu_p.max()         # mu = 0: the sculling drift
-            inv = np.where(ok, 1.0 / (1j * np.where(ok, mu, 1.0)), 0.0)
-            w = _w_entries(np.cross(f[:, None, :], Xs[None, :, :]), inv, a1, a2)   # (P, R, nc)
-            parts_e.append((np.eye(P, dtype=np.int8)[:, None, :] + sign * xe[None]).reshape(-1, P))
-            parts_c.append(np.broadcast_to(xc, (P, xc.size)).reshape(-1))
-            parts_x.append(-w.reshape(-1, nc))
-            wx.append(parts_x[-1])
-    group = None
-    if groups is not None:
-        exps, cols, coef, group = _summed_into(groups, yz, Vp, wx, nc)
-    elif parts_e:
-        exps, coef = np.concatenate(parts_e), np.concatenate(parts_x)
-        cols = np.concatenate(parts_c)
-        keep = np.any(coef != 0, axis=1)
-        exps, cols, coef = _summed(exps[keep], cols[keep], coef[keep])
-    else:
-        exps, cols, coef = (np.zeros((0, P), dtype=np.int8), np.zeros(0, dtype=np.int64),
-                            np.zeros((0, nc), dtype=complex))
-    coef[~np.any(exps != 0, axis=1)] = coef[~np.any(exps != 0, axis=1)].real   # 2 Re c
-    return StartValue(exps, cols, coef, Yp, randoms, group, responses)
-
-
-def _summed_into(groups: EntryGroups, yz, Vp, wx, nc: int):
-    """The start value's entries summed into ``groups``: Y0 Z0 per sign (``yz``)
-    and -W0 per sign (``wx``, over every tilt monomial) as :func:`start_value`
-    forms them, -V0 from V_p at the start (P, n_c, n_s) on the groups' V
-    entries. Returns the groups' (exponents, columns, summed coefficients,
-    index) of those with a term."""
-    vp, vc, vx = groups.v_entries
-    if np.any(np.delete(Vp, vc, axis=2) != 0):
-        raise RuntimeError("V reaches a column the start value's groups left out")
-    none = [np.zeros((0, nc), dtype=complex)] * 2
-    values = [*(yz or none), -Vp[vp, :, vc] * vx[:, None],
-              *(x[live.reshape(-1)] for x, live in zip(wx or none, groups.w_live))]
-    sums = np.zeros((groups.columns.size, nc), dtype=complex)
-    for x, g, f in zip(values, groups.group, groups.flip):
-        _group_sums(np.ascontiguousarray(x), g, f, sums)
-    rows = np.nonzero(np.any(sums != 0, axis=1))[0]
-    return groups.exponents[rows], groups.columns[rows], sums[rows], rows
+    for sign, X in zip((1, -1), Xs if xe.shape[0] else ()):
+        mu = nu_p[:, None] + sign * xh[None, :]                          # (P, R)
+        ok = np.abs(mu) > 1e-9 * nu_p.max()         # mu = 0: the sculling drift
+        inv = np.where(ok, 1.0 / (1j * np.where(ok, mu, 1.0)), 0.0)
+        w = _w_entries(np.cross(f[:, None, :], X[None, :, :]), inv, a1, a2)   # (P, R, nc)
+        parts_e.append((np.eye(P, dtype=np.int8)[:, None, :] + sign * xe[None]).reshape(-1, P))
+        parts_c.append(np.broadcast_to(xc, (P, xc.size)).reshape(-1))
+        parts_x.append(-w.reshape(-1, nc))
+    if not parts_e:
+        return (np.zeros((0, P), dtype=np.int8), np.zeros(0, dtype=np.int64),
+                np.zeros((0, nc), dtype=complex))
+    exps, coef, cols = np.concatenate(parts_e), np.concatenate(parts_x), np.concatenate(parts_c)
+    keep = np.any(coef != 0, axis=1)
+    return _summed(exps[keep], cols[keep], coef[keep])
 
 
 def _random_states(model) -> dict[int, tuple[int, dict]]:
