@@ -68,9 +68,9 @@ from covins.models.core import core_dynamics
 from covins.vibration.oscillatory import refuse_white_inputs
 from covins.vibration.outside_groups import outside_bound, outside_groups, rest_cross_terms
 from covins.vibration.group_sums import _group_sums, _turned_sums, _w_sums, _y_sums
-from covins.vibration.start_value import (EntryGroups, _groups, _keys, _random_states,
-                                          _response_monomials, _Table, _tilt_monomials,
-                                          _tilt_spec, _tone_parts)
+from covins.vibration.start_value import (EntryGroups, _groups, _groups_of_keys, _keys,
+                                          _random_state_arrays, _response_monomials, _Table,
+                                          _tilt_monomials, _tilt_spec, _tone_parts)
 
 try:  # numba compiles the group sums; without it a numpy form runs
     from numba import njit
@@ -234,26 +234,16 @@ def output_skeleton(model, terms, v_columns=()) -> OutputSkeleton:
     P = 3 * K
     eye = np.eye(P, dtype=np.int8)
     rc, rm, ra, rs = _response_monomials(model, terms)       # column, monomial, amplitude, state
-    randoms = _random_states(model)
-    rows: dict = {}
-    pcs = []
-    for qi, (j, poly) in enumerate(randoms.values()):
-        for m, pc in poly.items():
-            pcs.append((rows.setdefault((m, j), len(rows)), qi, pc))
-    rho = np.zeros((len(rows), len(randoms)), dtype=complex)
-    for r, qi, pc in pcs:
-        rho[r, qi] += pc
-    me = np.array([m for m, _ in rows], dtype=np.int8).reshape(-1, P)
-    mj = np.array([j for _, j in rows], dtype=np.int64)
+    randoms = _random_state_arrays(model)
+    rho, me, mj = _random_state_rows(randoms, P)
     rho_carried = np.nonzero(~_keys(me, mj)[1])[0] if mj.size else np.zeros(0, np.int64)
     # V: a plain column on e_p; a random state's on e_p + m of its polynomial
     nc = model.n_core
     vp, vc, vx, v_e, v_j = [], [], [], [], []
     for c in v_columns:
-        j, poly = randoms.get(nc + c, (nc + c, {(0,) * P: 1.0}))
-        ms = np.array(list(poly), dtype=np.int8)                        # (k, P) and each p
+        j, ms, pc = randoms.get(nc + c, (nc + c, np.zeros((1, P), np.int8), np.ones(1, complex)))
         vp.append(np.tile(np.arange(P), len(ms))), vc.append(np.full(P * len(ms), c))
-        vx.append(np.repeat(np.array(list(poly.values()), dtype=complex), P))
+        vx.append(np.repeat(pc, P))
         v_e.append((ms[:, None, :] + eye[None]).reshape(-1, P)), v_j.append(np.full(P * len(ms), j))
     vp, vc, vx, v_e, v_j = (np.concatenate(x) if x else np.zeros(0) for x in (vp, vc, vx, v_e, v_j))
     tilt = _tilt_spec(model, env)
@@ -283,7 +273,7 @@ def output_skeleton(model, terms, v_columns=()) -> OutputSkeleton:
     U = _yrho_matrix(rho, group[lo:hi], flip[lo:hi], first.size, P)
     pa, pb, gamma = _random_pairs(U, model.layout.initial_variances[cols[first]], P,
                                   rho.shape[1])
-    q_column = np.array([j for j, _ in randoms.values()], dtype=np.int64)
+    q_column = np.array([j for j, _, _ in randoms.values()], dtype=np.int64)
     return OutputSkeleton((rc, rm, ra, rs), rho, np.array(list(randoms), dtype=np.int64),
                           rho_carried, (np.asarray(vp, np.int64), np.asarray(vc, np.int64),
                                         np.asarray(vx, complex)),
@@ -302,6 +292,31 @@ def start_groups(skeleton: OutputSkeleton) -> EntryGroups:
     return EntryGroups(tuple(skeleton.group[a] for a in at), tuple(skeleton.flip[a] for a in at),
                        skeleton.v_entries, skeleton.w_live, skeleton.monomial, skeleton.column,
                        skeleton.response, skeleton.tilt)
+
+
+def _random_state_rows(randoms, P: int):
+    """The random states' distinct (monomial, coefficient column) rows, in the
+    order they first appear, and each state's coefficient on them: rho
+    (N_m, n_q) complex, their exponents (N_m, P) and columns (N_m,)
+    (``randoms``: :func:`covins.vibration.start_value._random_state_arrays`)."""
+    nq = len(randoms)
+    if not nq:
+        return np.zeros((0, 0), complex), np.zeros((0, P), np.int8), np.zeros(0, np.int64)
+    E = np.concatenate([e for _, e, _ in randoms.values()])
+    J = np.concatenate([np.full(e.shape[0], j) for j, e, _ in randoms.values()])
+    Q = np.concatenate([np.full(e.shape[0], q) for q, (_, e, _) in enumerate(randoms.values())])
+    pc = np.concatenate([c for _, _, c in randoms.values()])
+    keys, flip = _keys(E, J)
+    keys = np.column_stack([keys, flip])                    # the monomial itself, not its pair
+    group, _, first = _groups_of_keys(keys)
+    by_first = np.argsort(first, kind="stable")             # in the order of first appearance
+    renumber = np.empty_like(by_first)
+    renumber[by_first] = np.arange(by_first.size)
+    group, first = renumber[group], first[by_first]
+    at = group * nq + Q
+    rho = (np.bincount(at, pc.real, first.size * nq)
+           + 1j * np.bincount(at, pc.imag, first.size * nq)).reshape(-1, nq)
+    return rho, E[first], J[first]
 
 
 def output_oscillations(model, terms, rest, v_columns=(), skeleton=None) -> OutputOscillations:

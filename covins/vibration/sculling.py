@@ -102,11 +102,15 @@ class ScullingTerms:
         p(alpha) with state = s_j p; for ``vibration.<gyro>`` r_i - E r_i):
         what the start value under random phases correlates with
         (:mod:`covins.vibration.start_value`).
+    polynomial_arrays : dict
+        The same polynomials as arrays: name -> (exponents (k, 3 K) int8,
+        coefficients (k,) complex), in the dicts' order.
     """
 
     targets: tuple[str, ...]
     weights: np.ndarray
     polynomials: dict = dataclasses.field(default_factory=dict, compare=False)
+    polynomial_arrays: dict = dataclasses.field(default_factory=dict, compare=False)
 
 
 # -- trigonometric polynomials in the phases: {exponents (3 K,): coefficient} -----------
@@ -352,8 +356,12 @@ def sculling_states(model, env, phases: str, diffusion_rate: float | None):
                     if r is not None and beta[j] != 0:
                         poly = _add(poly, _centred(polys[r], mean[r]), -ref * x * beta[j])
                 polynomials[label] = (name, poly)
+    P = 3 * np.asarray(env.frequency).size
+    arrays = {name: (np.array(list(poly), dtype=np.int8).reshape(-1, P),
+                     np.array(list(poly.values()), dtype=complex))
+              for name, (_, poly) in polynomials.items()}
     terms = ScullingTerms(tuple(targets), np.array(weights).reshape(len(targets), 4, 3),
-                          polynomials)
+                          polynomials, arrays)
     return states, terms, rect_sigma
 
 

@@ -425,8 +425,15 @@ def _groups(exps: np.ndarray, cols: np.ndarray, with_keys: bool = False):
     if exps.size and max(exps.max(), -exps.min()) > 3:
         raise ValueError("phase monomials beyond the third power of a tone")
     keys, flip = _keys(exps, cols)
-    # one sort on the mix of the keys, then a check that equal mixes are
-    # equal keys (else the exact sort on all of them)
+    group, order, first = _groups_of_keys(keys)
+    return (group, flip, first) + ((keys,) if with_keys else ())
+
+
+def _groups_of_keys(keys: np.ndarray):
+    """Each row's group among the distinct rows of ``keys`` (N, k) int64, the
+    rows in the order of their groups, and the first row of each (the
+    lowest index): one sort on the mix of the keys, then a check that equal
+    mixes are equal keys (else the exact sort on all of them)."""
     mix = _mix(keys)
     order = np.argsort(mix, kind="stable")
     group, new = np.empty(order.size, dtype=np.int64), np.empty(order.size, dtype=bool)
@@ -435,7 +442,7 @@ def _groups(exps: np.ndarray, cols: np.ndarray, with_keys: bool = False):
         same = np.all(np.diff(keys[order], axis=0) == 0, axis=1)
         new = np.concatenate([[True], ~same])
         group[order] = np.cumsum(new) - 1
-    return (group, flip, order[new]) + ((keys,) if with_keys else ())
+    return group, order, order[new]
 
 
 def _runs_numpy(order, mix, keys, group, new) -> bool:
@@ -660,6 +667,21 @@ def _random_states(model) -> dict[int, tuple[int, dict]]:
             if name in names and coefficient in names}
 
 
+def _random_state_arrays(model) -> dict[int, tuple[int, np.ndarray, np.ndarray]]:
+    """:func:`_random_states` with each polynomial as arrays: layout index ->
+    (layout index of s_j, exponents (k, P) int8, coefficients (k,) complex)
+    (:attr:`covins.vibration.sculling.ScullingTerms.polynomial_arrays`)."""
+    arrays = model.vibration_sculling.polynomial_arrays if model.vibration_sculling else {}
+    P = 3 * np.asarray(model.vibration_random.frequency).size
+    out = {}
+    for q, (j, poly) in _random_states(model).items():
+        name = model.layout.names[q]
+        out[q] = (j,) + (arrays[name] if name in arrays else
+                         (np.array(list(poly), dtype=np.int8).reshape(-1, P),
+                          np.array(list(poly.values()), dtype=complex)))
+    return out
+
+
 def start_entries(model, start: StartValue, terms, T: np.ndarray,
                   weights: np.ndarray) -> StartEntries:
     """The recursion's initial entries of the start value (module docstring)
@@ -744,16 +766,17 @@ def start_entries(model, start: StartValue, terms, T: np.ndarray,
         # -Y0 T z_q would need z_q's polynomial too (as V0 has): the maps never
         # reach them (the vibration acts in flight only), so it is not built
         raise ValueError("an alignment map reaches a random vibration state")
-    live = [(q, j, poly) for q, (j, poly) in start.random_states.items()
+    arrays = _random_state_arrays(model)
+    live = [(q, j) for q, (j, _) in start.random_states.items()
             if sigma2[q] > 0 and sigma2[j] > 0]
     if live:                                             # every polynomial's rows at once
-        ms = np.concatenate([np.array(list(poly.keys()), dtype=np.int8) for _, _, poly in live])
-        js = np.concatenate([np.full(len(poly), j) for _, j, poly in live])
+        ms = np.concatenate([arrays[q][1] for q, _ in live])
+        js = np.concatenate([np.full(arrays[q][1].shape[0], j) for q, j in live])
         all_rows, all_flips = table.rows(-ms, js)
-        cut = np.cumsum([0] + [len(poly) for _, _, poly in live])
-    for k, (q, j, poly) in enumerate(live):
+        cut = np.cumsum([0] + [arrays[q][1].shape[0] for q, _ in live])
+    for k, (q, j) in enumerate(live):
         # E[delta z_q] / sigma_j^2 = 2 Re sum c_m p_-m, each pair once (at its first)
-        pcs = np.array(list(poly.values()), dtype=complex)
+        pcs = arrays[q][2]
         rows, flips = all_rows[cut[k]:cut[k + 1]], all_flips[cut[k]:cut[k + 1]]
         ok = (rows >= 0) & ~flips
         cross = 2 * (pcs[ok] @ C[rows[ok]]).real
