@@ -148,7 +148,8 @@ def _restricted(osc, keep: np.ndarray):
 def outside_groups(osc, model, noisy_columns) -> OutsideGroups:
     """Split ``osc`` (:func:`covins.vibration.output_oscillations.output_oscillations`)
     into the inside groups (carried responses and random states, phase-free,
-    single monomials, the columns ``noisy_columns``) and the outside ones."""
+    single monomials, the columns ``noisy_columns``, those with both Y_p rho_m
+    and another missing entry, the start rest's largest) and the outside ones."""
     from covins.vibration.output_oscillations import _random_pairs
 
     G, P = osc.column.size, osc.monomial.shape[1]
