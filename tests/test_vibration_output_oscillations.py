@@ -174,7 +174,7 @@ def test_the_outside_groups_closed_forms_and_bound_hold(case, monkeypatch):
         Yt = points[2][2][..., 6:9]
         gram = oo.random_state_terms(osc, Yt, R, n, out.pairs)[0]
         left = rest - gram - og.rest_cross_terms(out, phi0, Yt, R, n)[0]
-        rc, ra = osc.response
+        rc, _, ra, _ = osc.response
         bound = og.outside_bound(out, model, points, np.swapaxes(tr[:, 6:9][:, :, rc] * ra, 1, 2),
                                  phi0)
         ratio.append(np.max(np.abs(np.diagonal(left, axis1=1, axis2=2)) / bound))

@@ -84,19 +84,15 @@ _ATT, _VEL = slice(6, 9), slice(3, 6)
 
 
 @dataclass(frozen=True)
-class OutputOscillations:
-    """The monomials of the output-time oscillations and their groups.
-
-    Entries come in a fixed order (carried: responses, random states;
-    missing: Y times transients, Y times the random states, V, W); each
-    entry has its group among the G distinct (+-n, column) and is conjugated
-    where it is its pair's second. The start rest Phi(t, 0) c is carried
-    too; Phi(t, 0) is real, so its entries are summed per group once.
+class EntryParts:
+    """What the entries of the output-time oscillations are made of, before
+    any grouping (:class:`OutputSkeleton` and :class:`OutputOscillations`).
 
     Attributes
     ----------
     response : tuple
-        Response column c_r and amplitude a_r of each response monomial.
+        Column c_r, monomial, amplitude a_r and state of each response
+        monomial (:func:`covins.vibration.start_value._response_monomials`).
     rho : ndarray (N_m, n_q) complex
         p_q,m of the random states' distinct (monomial, coefficient) rows.
     random_states : ndarray (n_q,)
@@ -111,6 +107,32 @@ class OutputOscillations:
         The tilt oscillation's monomials (:func:`covins.vibration.start_value._tilt_spec`).
     w_live : ndarray (2, P, R) bool
         The W entries (mu != 0) per sign, tone and tilt monomial.
+    """
+
+    response: tuple
+    rho: np.ndarray
+    random_states: np.ndarray
+    rho_carried: np.ndarray
+    v_entries: tuple
+    v_columns: np.ndarray
+    tilt: tuple
+    w_live: np.ndarray
+
+
+@dataclass(frozen=True)
+class OutputOscillations(EntryParts):
+    """The monomials of the output-time oscillations and their groups.
+
+    Entries come in a fixed order (carried: responses, random states;
+    missing: Y times transients, Y times the random states, V, W); each
+    entry has its group among the G distinct (+-n, column) and is conjugated
+    where it is its pair's second. The start rest Phi(t, 0) c is carried
+    too; Phi(t, 0) is real, so its entries are summed per group once.
+
+    Attributes
+    ----------
+    response, rho, random_states, rho_carried, v_entries, v_columns, tilt, w_live
+        As in :class:`EntryParts`.
     rest : ndarray (G_r, n_c) complex
         The start rest's sums of its coefficients c (conjugated where
         flipped) per group: its groups are the first G_r.
@@ -144,14 +166,6 @@ class OutputOscillations:
         The entries Y_p rho_m in their groups (:func:`_yrho_matrix`).
     """
 
-    response: tuple
-    rho: np.ndarray
-    random_states: np.ndarray
-    rho_carried: np.ndarray
-    v_entries: tuple
-    v_columns: np.ndarray
-    tilt: tuple
-    w_live: np.ndarray
     rest: np.ndarray
     carried_flip: np.ndarray
     missing_flip: np.ndarray
@@ -171,18 +185,15 @@ class OutputOscillations:
 
 
 @dataclass(frozen=True)
-class OutputSkeleton:
+class OutputSkeleton(EntryParts):
     """The entries of :class:`OutputOscillations` but the start rest's,
     grouped (:func:`output_skeleton`): all that does not depend on the start
-    value, so that it can be found while the start value is.
+    value, whose entries are then summed into its groups (:func:`start_groups`).
 
     Attributes
     ----------
-    response : tuple
-        Column, monomial, amplitude and state of each response monomial
-        (:func:`covins.vibration.start_value._response_monomials`).
-    rho, random_states, rho_carried, v_entries, v_columns, tilt, w_live
-        As in :class:`OutputOscillations`.
+    response, rho, random_states, rho_carried, v_entries, v_columns, tilt, w_live
+        As in :class:`EntryParts`.
     exponents, columns : ndarray (N, P), (N,)
         The entries: carried (responses, random states), then missing.
     carried_cuts, missing_cuts : tuple
@@ -202,14 +213,6 @@ class OutputSkeleton:
         depend on their order, and the start rest adds no Y_p rho_m).
     """
 
-    response: tuple
-    rho: np.ndarray
-    random_states: np.ndarray
-    rho_carried: np.ndarray
-    v_entries: tuple
-    v_columns: np.ndarray
-    tilt: tuple
-    w_live: np.ndarray
     exponents: np.ndarray
     columns: np.ndarray
     carried_cuts: tuple
@@ -372,8 +375,7 @@ def output_oscillations(model, terms, rest, v_columns=(), skeleton=None) -> Outp
     U = U[order]
     nu_p = np.tile(2 * np.pi * np.asarray(model.vibration_random.frequency, dtype=float), 3)
     cuts = sk.missing_cuts
-    rc, _, ra, _ = sk.response
-    return OutputOscillations((rc, ra), sk.rho, sk.random_states, sk.rho_carried,
+    return OutputOscillations(sk.response, sk.rho, sk.random_states, sk.rho_carried,
                               sk.v_entries, sk.v_columns, sk.tilt, sk.w_live, rest_sum,
                               sk.flip[:nC], sk.flip[nC:], group[:nC], group[nC:],
                               sk.carried_cuts, cuts, int(np.sum(rank < 2)),
@@ -542,7 +544,7 @@ def output_terms(osc: OutputOscillations, model, flight, times, J, transient, p_
     YtT = np.ascontiguousarray(np.swapaxes(Yt, 2, 3))                  # (O, P, 3, nc)
     _, xh, _, X = _tilt_monomials(model, drive, A, env, osc.tilt)
     a1, a2 = (np.ascontiguousarray(a[:, :, _VEL]) for a in (A, A @ A))
-    rc, ra = osc.response
+    rc, _, ra, _ = osc.response
     vp, vc, vx = osc.v_entries
     weight = np.where(osc.zero, 0.0, sigma2[osc.column])                 # phase-free apart
     # Var s_j(t), Cov(s_j(0), s_j(t)) and the initial value's part d^2 sigma^2 (all sigma^2
@@ -969,7 +971,7 @@ class OutputWindow:
             out = self.outside
             og, og_per, og_ll = random_state_terms(self.osc, Yt, R, n, out.pairs)
             rx, rx_per, rx_ll, rx_bound = rest_cross_terms(out, phi0, Yt, R, n)
-            rc, ra = self.osc.response
+            rc, _, ra, _ = self.osc.response
             Ta = np.swapaxes(tr[:, _ATT][:, :, rc] * ra, 1, 2)                # (B, N_r, 3)
             bound = outside_bound(out, self.model, points, Ta, phi0)
             over = np.any(bound[:, self.rows] > self.tol * np.abs(total[:, self.rows]), axis=1)
