@@ -65,9 +65,9 @@ from scipy import sparse
 
 from covins.covariance.sources import has_noise
 from covins.models.core import core_dynamics
+from covins.vibration.group_sums import _group_sums, _turned_sums, _w_sums, _y_sums
 from covins.vibration.oscillatory import refuse_white_inputs
 from covins.vibration.outside_groups import outside_bound, outside_groups, rest_cross_terms
-from covins.vibration.group_sums import _group_sums, _turned_sums, _w_sums, _y_sums
 from covins.vibration.start_value import (EntryGroups, _groups, _groups_of_keys, _keys,
                                           _random_state_arrays, _response_monomials, _Table,
                                           _tilt_monomials, _tilt_spec, _tone_parts)
@@ -801,8 +801,8 @@ def _generic_drive(model):
 
 def window_skeleton(model, terms) -> OutputSkeleton:
     """:func:`output_skeleton` on the sensor columns V reaches at a generic
-    point (:func:`v_columns`): what :class:`OutputWindow` takes, which
-    ``covins.covariance.propagate`` forms while the start value is formed."""
+    point (:func:`v_columns`): what :class:`OutputWindow` takes, and whose
+    groups ``covins.covariance.propagate`` sums the start value into."""
     return output_skeleton(model, terms, v_columns(model, _generic_drive(model)))
 
 
