@@ -194,14 +194,11 @@ class OutputSkeleton(EntryParts):
     ----------
     response, rho, random_states, rho_carried, v_entries, v_columns, tilt, w_live
         As in :class:`EntryParts`.
-    exponents, columns : ndarray (N, P), (N,)
-        The entries: carried (responses, random states), then missing.
     carried_cuts, missing_cuts : tuple
-        Where each part starts and ends (the missing ones after the carried).
+        Where each part of the entries starts and ends (carried: responses,
+        random states; then missing, after the carried).
     group, flip : ndarray (N,)
         Each entry's group and whether it is its pair's second.
-    first : ndarray (G,)
-        One entry of each group.
     monomial, column : ndarray (G, P), (G,)
         Each group's monomial (the first of its pair) and layout column.
     keys : ndarray (G, k)
@@ -213,13 +210,10 @@ class OutputSkeleton(EntryParts):
         depend on their order, and the start rest adds no Y_p rho_m).
     """
 
-    exponents: np.ndarray
-    columns: np.ndarray
     carried_cuts: tuple
     missing_cuts: tuple
     group: np.ndarray
     flip: np.ndarray
-    first: np.ndarray
     monomial: np.ndarray
     column: np.ndarray
     keys: np.ndarray
@@ -281,7 +275,7 @@ def output_skeleton(model, terms, v_columns=()) -> OutputSkeleton:
                           rho_carried, (np.asarray(vp, np.int64), np.asarray(vc, np.int64),
                                         np.asarray(vx, complex)),
                           np.asarray(sorted(v_columns), dtype=np.int64), tilt, w_live,
-                          exps, cols, carried_cuts, missing_cuts, group, flip, first,
+                          carried_cuts, missing_cuts, group, flip,
                           exps[first] * np.where(flip[first], -1, 1).astype(np.int8)[:, None],
                           cols[first], keys[first], U, (pa, pb, gamma, q_column))
 
@@ -332,12 +326,12 @@ def output_oscillations(model, terms, rest, v_columns=(), skeleton=None) -> Outp
     at hand), new groups for those not there, and the groups renumbered so
     that the start rest's come first, then the other carried ones."""
     sk = output_skeleton(model, terms, v_columns) if skeleton is None else skeleton
-    P, nc = sk.exponents.shape[1], model.n_core
+    P, nc = sk.monomial.shape[1], model.n_core
     re, rcol, rx = rest[:3] if len(rest) else (np.zeros((0, P), np.int8),
                                                 np.zeros(0, np.int64), np.zeros((0, nc), complex))
     # the rest's groups: those of the skeleton with its pair (+-m, column)
     # (known where the start value was summed into them), new ones else
-    G0 = sk.first.size
+    G0 = sk.monomial.shape[0]
     r_group = rest[3].copy() if len(rest) > 3 else np.full(rcol.size, -1)
     r_flip = np.zeros(rcol.size, dtype=bool)
     look = r_group < 0
