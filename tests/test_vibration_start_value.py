@@ -94,14 +94,22 @@ def test_start_value_summed_into_the_output_groups_equals_its_own_grouping(name)
     same pairs (+-m, column) as grouping its own entries (_summed: 17,876
     at rest), each coefficient within 1e-15 of its column's largest
     (measured 3.2e-16 at rest, 3.4e-17 in flight: the compiled passes form
-    the entries in another order of operations)."""
-    from covins.vibration.output_oscillations import start_groups, window_skeleton
+    the entries in another order of operations). Rows handed on with group
+    ids that are not their groups' are refused by name."""
+    from covins.vibration.output_oscillations import (output_oscillations, start_groups,
+                                                      window_skeleton)
 
     study = load_study(name)
     model = _live_blocks(study.model)
     terms = random_phase_terms(model)
     own = start_value(model, study.flight, terms)
-    into = start_value(model, study.flight, terms, start_groups(window_skeleton(model, terms)))
+    skeleton = window_skeleton(model, terms)
+    into = start_value(model, study.flight, terms, start_groups(skeleton))
+    # rows that carry their group ids must be those groups' (else a clear error)
+    rest = (into.exponents, into.column, into.coefficient)
+    output_oscillations(model, terms, rest + (into.group,), skeleton=skeleton)
+    with pytest.raises(RuntimeError, match="other groups"):
+        output_oscillations(model, terms, rest + (np.roll(into.group, 1),), skeleton=skeleton)
     a, b = ({(tuple(m), c): x for m, c, x in zip(s.exponents.tolist(), s.column.tolist(),
                                                    s.coefficient)} for s in (own, into))
     assert a.keys() == b.keys() and len(a) > 1000

@@ -333,8 +333,12 @@ def output_oscillations(model, terms, rest, v_columns=(), skeleton=None) -> Outp
     # (known where the start value was summed into them), new ones else
     G0 = sk.monomial.shape[0]
     r_group = rest[3].copy() if len(rest) > 3 else np.full(rcol.size, -1)
+    known = r_group >= 0
+    if known.any() and not (np.array_equal(sk.monomial[r_group[known]], re[known])
+                            and np.array_equal(sk.column[r_group[known]], rcol[known])):
+        raise RuntimeError("the start rest was summed into other groups than the skeleton's")
     r_flip = np.zeros(rcol.size, dtype=bool)
-    look = r_group < 0
+    look = ~known
     r_group[look], r_flip[look] = _Table(None, None, keys=sk.keys).rows(re[look], rcol[look])
     new = r_group < 0
     gexp, cols = sk.monomial, sk.column
