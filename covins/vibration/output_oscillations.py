@@ -68,9 +68,10 @@ from covins.models.core import core_dynamics
 from covins.vibration.group_sums import _group_sums, _turned_sums, _w_sums, _y_sums
 from covins.vibration.oscillatory import refuse_white_inputs
 from covins.vibration.outside_groups import outside_bound, outside_groups, rest_cross_terms
-from covins.vibration.start_value import (EntryGroups, _groups, _groups_of_keys, _keys,
-                                          _random_state_arrays, _response_monomials, _Table,
-                                          _tilt_monomials, _tilt_spec, _tone_parts)
+from covins.vibration.start_value import (EntryGroups, _group_monomials, _groups,
+                                          _groups_of_keys, _keys, _random_state_arrays,
+                                          _response_monomials, _Table, _tilt_monomials,
+                                          _tilt_spec, _tone_parts)
 
 try:  # numba compiles the group sums; without it a numpy form runs
     from numba import njit
@@ -276,8 +277,7 @@ def output_skeleton(model, terms, v_columns=()) -> OutputSkeleton:
                                         np.asarray(vx, complex)),
                           np.asarray(sorted(v_columns), dtype=np.int64), tilt, w_live,
                           carried_cuts, missing_cuts, group, flip,
-                          exps[first] * np.where(flip[first], -1, 1).astype(np.int8)[:, None],
-                          cols[first], keys[first], U, (pa, pb, gamma, q_column))
+                          _group_monomials(exps, flip, first), cols[first], keys[first], U, (pa, pb, gamma, q_column))
 
 
 def start_groups(skeleton: OutputSkeleton) -> EntryGroups:
@@ -305,7 +305,7 @@ def _random_state_rows(randoms, P: int):
     pc = np.concatenate([c for _, _, c in randoms.values()])
     keys, flip = _keys(E, J)
     keys = np.column_stack([keys, flip])                    # the monomial itself, not its pair
-    group, _, first = _groups_of_keys(keys)
+    group, first = _groups_of_keys(keys)
     by_first = np.argsort(first, kind="stable")             # in the order of first appearance
     renumber = np.empty_like(by_first)
     renumber[by_first] = np.arange(by_first.size)
@@ -345,8 +345,7 @@ def output_oscillations(model, terms, rest, v_columns=(), skeleton=None) -> Outp
     if new.any():
         n_group, n_flip, n_first = _groups(re[new], rcol[new])
         r_group[new], r_flip[new] = G0 + n_group, n_flip
-        sign = np.where(n_flip[n_first], -1, 1).astype(np.int8)[:, None]
-        gexp = np.concatenate([gexp, re[new][n_first] * sign])
+        gexp = np.concatenate([gexp, _group_monomials(re[new], n_flip, n_first)])
         cols = np.concatenate([cols, rcol[new][n_first]])
     G = gexp.shape[0]
     nC = sk.carried_cuts[-1]

@@ -425,15 +425,21 @@ def _groups(exps: np.ndarray, cols: np.ndarray, with_keys: bool = False):
     if exps.size and max(exps.max(), -exps.min()) > 3:
         raise ValueError("phase monomials beyond the third power of a tone")
     keys, flip = _keys(exps, cols)
-    group, order, first = _groups_of_keys(keys)
+    group, first = _groups_of_keys(keys)
     return (group, flip, first) + ((keys,) if with_keys else ())
 
 
+def _group_monomials(exps: np.ndarray, flip: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """Each group's monomial, the first of its pair +-m, from its row ``first``
+    (:func:`_groups`): that row's exponents, negated where it is the second."""
+    return exps[first] * np.where(flip[first], -1, 1).astype(np.int8)[:, None]
+
+
 def _groups_of_keys(keys: np.ndarray):
-    """Each row's group among the distinct rows of ``keys`` (N, k) int64, the
-    rows in the order of their groups, and the first row of each (the
-    lowest index): one sort on the mix of the keys, then a check that equal
-    mixes are equal keys (else the exact sort on all of them)."""
+    """Each row's group among the distinct rows of ``keys`` (N, k) int64 and
+    the first row of each (the lowest index): one sort on the mix of the
+    keys, then a check that equal mixes are equal keys (else the exact sort
+    on all of them)."""
     mix = _mix(keys)
     order = np.argsort(mix, kind="stable")
     group, new = np.empty(order.size, dtype=np.int64), np.empty(order.size, dtype=bool)
@@ -442,7 +448,7 @@ def _groups_of_keys(keys: np.ndarray):
         same = np.all(np.diff(keys[order], axis=0) == 0, axis=1)
         new = np.concatenate([[True], ~same])
         group[order] = np.cumsum(new) - 1
-    return group, order, order[new]
+    return group, order[new]
 
 
 def _runs_numpy(order, mix, keys, group, new) -> bool:
@@ -487,8 +493,7 @@ def _summed(exps: np.ndarray, cols: np.ndarray, coef: np.ndarray):
     for i in range(coef.shape[1]):                          # sums per group
         summed[:, i] = (np.bincount(group, coef[:, i].real, first.size)
                         + 1j * np.bincount(group, coef[:, i].imag, first.size))
-    sign = np.where(flip[first], -1, 1).astype(np.int8)[:, None]
-    return exps[first] * sign, cols[first], summed
+    return _group_monomials(exps, flip, first), cols[first], summed
 
 
 class _Table:
