@@ -75,7 +75,7 @@ from covins.vibration.rectification import PAIRS
 G0 = 9.80665
 
 __all__ = ["ScullingTerms", "phase_moment", "sculling_variables", "sculling_states",
-           "sculling_columns", "mean_sculling_couplings", "with_sculling"]
+           "sculling_columns", "mean_sculling_couplings", "polynomial_arrays", "with_sculling"]
 
 #: Levi-Civita symbol eps[m, c, d]
 _EPS = np.zeros((3, 3, 3))
@@ -357,12 +357,17 @@ def sculling_states(model, env, phases: str, diffusion_rate: float | None):
                         poly = _add(poly, _centred(polys[r], mean[r]), -ref * x * beta[j])
                 polynomials[label] = (name, poly)
     P = 3 * np.asarray(env.frequency).size
-    arrays = {name: (np.array(list(poly), dtype=np.int8).reshape(-1, P),
-                     np.array(list(poly.values()), dtype=complex))
-              for name, (_, poly) in polynomials.items()}
+    arrays = {name: polynomial_arrays(poly, P) for name, (_, poly) in polynomials.items()}
     terms = ScullingTerms(tuple(targets), np.array(weights).reshape(len(targets), 4, 3),
                           polynomials, arrays)
     return states, terms, rect_sigma
+
+
+def polynomial_arrays(poly: dict, P: int) -> tuple[np.ndarray, np.ndarray]:
+    """A trigonometric polynomial {exponents: coefficient} as arrays, in its
+    order: exponents (k, P) int8 and coefficients (k,) complex."""
+    return (np.array(list(poly), dtype=np.int8).reshape(-1, P),
+            np.array(list(poly.values()), dtype=complex))
 
 
 def _centred(p: dict, mean: float) -> dict:

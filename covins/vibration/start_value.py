@@ -49,6 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from covins.vibration.group_sums import _group_sums, _w_entries, _w_sums, _y_sums
+from covins.vibration.sculling import polynomial_arrays
 
 try:  # numba compiles the grouping's keys; without it a numpy form runs
     from numba import njit
@@ -638,8 +639,7 @@ def _own_sums(model, P, zx, ze, zc, Yp, Vp, randoms, f, Xs, nu_p, xe, xh, xc, a1
         if nc + c not in randoms:
             continue
         j, poly = randoms[nc + c]
-        ms = np.array(list(poly.keys()), dtype=np.int8)
-        pc = np.array(list(poly.values()), dtype=complex)
+        ms, pc = polynomial_arrays(poly, P)
         parts_e.append((np.eye(P, dtype=np.int8)[:, None, :] + ms[None]).reshape(-1, P))
         parts_c.append(np.full(P * ms.shape[0], j))
         parts_x.append(-(Vp[:, None, :, c] * pc[None, :, None]).reshape(-1, nc))
@@ -681,9 +681,7 @@ def _random_state_arrays(model) -> dict[int, tuple[int, np.ndarray, np.ndarray]]
     out = {}
     for q, (j, poly) in _random_states(model).items():
         name = model.layout.names[q]
-        out[q] = (j,) + (arrays[name] if name in arrays else
-                         (np.array(list(poly), dtype=np.int8).reshape(-1, P),
-                          np.array(list(poly.values()), dtype=complex)))
+        out[q] = (j,) + (arrays[name] if name in arrays else polynomial_arrays(poly, P))
     return out
 
 
